@@ -1,0 +1,168 @@
+"""The ``mars-sitl`` command line.
+
+Every command prints one clear sentence and exits non-zero on bad input, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from fcu.controllers import CONTROLLERS
+from fcu.simulation import SimulationConfig, SimulationReport, simulate
+from fcu.trajectory import TrajectoryError, resolve_trajectory
+from sim_bridge.gust_profile import GustProfileError, resolve_gust_profile
+
+DEFAULT_GUSTS = "S2_moderate"
+EXIT_BAD_INPUT = 2
+EXIT_DIVERGED = 3
+
+
+class CliError(Exception):
+    """A user error: printed as one sentence, exit code 2."""
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text!r}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"the seed must be >= 0, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mars-sitl",
+        description="Software-in-the-loop flight stack for a Mars coaxial-rotor helicopter.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    sim = sub.add_parser(
+        "simulate",
+        help="fly a reference in one process (plant, gusts and controller, no MAVLink)",
+        description="Fly a reference trajectory in one process and print the tracking report.",
+    )
+    sim.add_argument("--controller", choices=CONTROLLERS, default="feso")
+    sim.add_argument(
+        "--gusts",
+        default=DEFAULT_GUSTS,
+        help="gust profile: a JSON file, a bundled name (S1_light, S2_moderate, S3_severe) "
+        f"or 'calm' (default {DEFAULT_GUSTS})",
+    )
+    sim.add_argument(
+        "--trajectory",
+        default="figure8",
+        help="'figure8' (the benchmark lemniscate), a bundled name (jezero_survey) or a "
+        "mars-trajectory JSON file",
+    )
+    sim.add_argument(
+        "--duration",
+        type=_positive_float,
+        default=None,
+        help="simulated seconds (default: 60 for figure8, else the trajectory's end)",
+    )
+    sim.add_argument("--rate", type=_positive_float, default=400.0, help="step rate in Hz")
+    sim.add_argument(
+        "--seed",
+        type=_seed,
+        default=None,
+        help="random seed (default: the gust profile's own seed, else 0)",
+    )
+    sim.add_argument(
+        "--robust",
+        action="store_true",
+        help="robustness case: 20 ms actuator lag, +50 %% rotational damping, "
+        "1 cm smooth navigation error",
+    )
+    sim.add_argument("--report", type=Path, default=None, help="also write the report as JSON")
+    return parser
+
+
+def format_report(report: SimulationReport) -> str:
+    def mm(v: float) -> str:
+        return f"{1e3 * v:9.2f} mm"
+
+    def pct(v: float | None) -> str:
+        return "      n/a" if v is None else f"{100 * v:9.3f} %"
+
+    lines = [
+        f"mars-sitl simulate: {report.controller} on gusts '{report.gust_profile}'"
+        f"{' (robust case)' if report.robust else ''}, seed {report.seed}",
+        f"  flight            {report.sim_time_s:9.2f} s at {report.rate_hz:g} Hz"
+        f" ({report.steps} steps){'  DIVERGED' if report.diverged else ''}",
+        f"  RMSE 3D           {mm(report.rmse_m)}",
+        f"  RMSE xy / z       {mm(report.rmse_xy_m)} / {1e3 * report.rmse_z_m:.2f} mm",
+        f"  max error         {mm(report.max_error_m)}",
+        f"  w_xy estimate err {pct(report.disturbance_estimate_rel_rmse)} of RMS true disturbance",
+        f"  w_z estimate err  {pct(report.disturbance_estimate_rel_rmse_z)}",
+        f"  actuator activity {report.actuator_activity_rad_s2:9.4f} rad/s^2 per step (u2, u3)",
+        f"  saturated steps   {report.saturated_steps:9d}",
+        f"  controller        {report.controller_us_per_step:9.1f} us per step",
+        f"  wall time         {report.wall_time_s:9.2f} s"
+        f" ({report.real_time_factor:.1f}x real time)",
+    ]
+    return "\n".join(lines)
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    try:
+        profile = resolve_gust_profile(args.gusts)
+        trajectory = resolve_trajectory(args.trajectory)
+    except (GustProfileError, TrajectoryError) as exc:
+        raise CliError(str(exc)) from None
+    seed = args.seed if args.seed is not None else (profile.seed or 0)
+    duration = args.duration
+    if duration is None:
+        duration = 60.0 if args.trajectory == "figure8" else trajectory.duration_s
+    config = SimulationConfig(
+        controller=args.controller,
+        trajectory=trajectory,
+        gust_profile=profile,
+        gust_profile_name=args.gusts,
+        duration_s=duration,
+        rate_hz=args.rate,
+        seed=seed,
+        robust=args.robust,
+    )
+    report = simulate(config)
+    print(format_report(report))
+    if args.report is not None:
+        try:
+            args.report.write_text(json.dumps(report.to_json(), indent=2, allow_nan=False) + "\n")
+        except (OSError, ValueError) as exc:
+            raise CliError(f"cannot write the report to {args.report}: {exc}") from None
+        print(f"  report written to {args.report}")
+    return EXIT_DIVERGED if report.diverged else 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "simulate":
+            return run_simulate(args)
+    except CliError as exc:
+        print(f"mars-sitl: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("mars-sitl: interrupted", file=sys.stderr)
+        return 130
+    return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

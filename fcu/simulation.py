@@ -1,0 +1,193 @@
+"""The in-process runner: plant, gusts, navigation and controller stepped in one loop.
+
+No MAVLink and no sockets: the same pure cores the SITL processes run, wired directly, for
+fast tuning runs and sweeps. Simulated time is the only clock the flight code sees; the wall
+clock is read here, at the edge, only to report speed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from fcu.controllers import make_controller
+from fcu.flat_gains import FlatGains, noisy_navigation_gains
+from fcu.mixer import mix
+from fcu.reference import Trajectory
+from sim_bridge.dynamics import CoaxialPlant, trimmed_hover
+from sim_bridge.gust_profile import GustProfile
+from sim_bridge.gusts import GustModel
+from sim_bridge.navigation import NavigationError
+from sim_bridge.vehicle import VehicleParams
+
+DIVERGENCE_ERROR_M = 50.0  # a tracking error this large means the flight is lost
+
+# The robustness case of CONTROL.md §9.
+ROBUST_ACTUATOR_LAG_S = 0.020
+ROBUST_ROTATIONAL_DAMPING_SCALE = 1.5
+ROBUST_NAV_SIGMA_M = 0.01
+ROBUST_NAV_BANDWIDTH_RAD_S = 2.0
+ROBUST_NAV_WHITE_SIGMA_M = 5e-5
+
+
+@dataclass(frozen=True, slots=True)
+class SimulationConfig:
+    controller: str
+    trajectory: Trajectory
+    gust_profile: GustProfile
+    gust_profile_name: str
+    duration_s: float = 60.0
+    rate_hz: float = 400.0
+    seed: int = 0
+    robust: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class SimulationReport:
+    """The figures of one flight; ``to_json`` gives the report file's keys."""
+
+    controller: str
+    rmse_m: float
+    rmse_xy_m: float
+    rmse_z_m: float
+    max_error_m: float
+    disturbance_estimate_rel_rmse: float | None
+    disturbance_estimate_rel_rmse_z: float | None
+    sim_time_s: float
+    wall_time_s: float
+    real_time_factor: float
+    controller_us_per_step: float
+    seed: int
+    gust_profile: str
+    robust: bool
+    rate_hz: float
+    steps: int
+    diverged: bool
+    saturated_steps: int
+    actuator_activity_rad_s2: float
+
+    def to_json(self) -> dict[str, object]:
+        """The report as JSON-ready values; a non-finite figure (a diverged flight) is null."""
+        return {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in dataclasses.asdict(self).items()
+        }
+
+
+def robust_plant(vehicle: VehicleParams) -> VehicleParams:
+    """The plant of the robustness case: 20 ms lag on u2..u4 and +50 % rotational damping."""
+    s = ROBUST_ROTATIONAL_DAMPING_SCALE
+    return dataclasses.replace(
+        vehicle,
+        actuator_lag_s=ROBUST_ACTUATOR_LAG_S,
+        damping_roll_per_s=vehicle.damping_roll_per_s * s,
+        damping_pitch_per_s=vehicle.damping_pitch_per_s * s,
+        damping_yaw_per_s=vehicle.damping_yaw_per_s * s,
+    )
+
+
+def simulate(config: SimulationConfig) -> SimulationReport:
+    """Fly ``config.trajectory`` for ``config.duration_s`` and report the tracking figures."""
+    dt = 1.0 / config.rate_hz
+    steps = round(config.duration_s * config.rate_hz)
+    nominal = VehicleParams()
+    plant_params = robust_plant(nominal) if config.robust else nominal
+    gains = noisy_navigation_gains(FlatGains()) if config.robust else FlatGains()
+    rng_gusts, rng_nav = np.random.default_rng(config.seed).spawn(2)
+    controller = make_controller(config.controller, nominal, dt, gains)
+    ref0 = config.trajectory.reference_at(0.0)
+    gusts = GustModel(config.gust_profile, dt, rng_gusts)
+    # the flight starts in trimmed hover at p_r(0) in the wind of t = 0 (CONTROL.md §9)
+    wind0 = gusts.wind_at(0.0, ref0.pos_enu_m).vel_enu_mps
+    plant = CoaxialPlant(
+        plant_params, trimmed_hover(plant_params, ref0.pos_enu_m, ref0.yaw_rad, wind0)
+    )
+    if config.robust:
+        navigation = NavigationError(
+            ROBUST_NAV_SIGMA_M, ROBUST_NAV_BANDWIDTH_RAD_S, ROBUST_NAV_WHITE_SIGMA_M, dt, rng_nav
+        )
+    else:
+        navigation = NavigationError.ideal()
+
+    sq_xy = sq_z = 0.0
+    max_err = 0.0
+    sq_dist_err_xy = sq_dist_xy = sq_dist_err_z = sq_dist_z = 0.0
+    ctrl_s = 0.0
+    saturated = 0
+    activity = 0.0
+    last_u23: tuple[float, float] | None = None
+    diverged = False
+    done = 0
+    wall0 = time.perf_counter()
+    truth = plant.state
+    for k in range(steps):
+        t = k * dt
+        wind = gusts.wind_at(t, truth.pos_enu_m)
+        nav = navigation.measure(t, truth)
+        ref = config.trajectory.reference_at(t)
+        c0 = time.perf_counter()
+        out = controller.update(t, nav, ref)
+        ctrl_s += time.perf_counter() - c0
+        commands = mix(out.inputs, nav.euler_rad, nav.euler_rate_rad_s, nominal).commands
+
+        ex = truth.pos_enu_m[0] - ref.pos_enu_m[0]
+        ey = truth.pos_enu_m[1] - ref.pos_enu_m[1]
+        ez = truth.pos_enu_m[2] - ref.pos_enu_m[2]
+        e_xy2 = ex * ex + ey * ey
+        sq_xy += e_xy2
+        sq_z += ez * ez
+        err = math.sqrt(e_xy2 + ez * ez)
+        if not err < DIVERGENCE_ERROR_M:  # also catches NaN
+            diverged = True
+            done = k + 1
+            max_err = math.inf
+            break
+        max_err = max(max_err, err)
+        if out.disturbance_acc_enu_mps2 is not None:
+            w = plant.translational_disturbance_mps2(wind.vel_enu_mps)
+            w_hat = out.disturbance_acc_enu_mps2
+            sq_dist_err_xy += (w_hat[0] - w[0]) ** 2 + (w_hat[1] - w[1]) ** 2
+            sq_dist_xy += w[0] * w[0] + w[1] * w[1]
+            sq_dist_err_z += (w_hat[2] - w[2]) ** 2
+            sq_dist_z += w[2] * w[2]
+        if any(out.saturated):
+            saturated += 1
+        u23 = (out.inputs.u2_rad_s2, out.inputs.u3_rad_s2)
+        if last_u23 is not None:
+            activity += 0.5 * (abs(u23[0] - last_u23[0]) + abs(u23[1] - last_u23[1]))
+        last_u23 = u23
+        truth = plant.step(commands, wind.vel_enu_mps, dt)
+        done = k + 1
+    wall = time.perf_counter() - wall0
+
+    n = max(done, 1)
+    has_observer = sq_dist_xy > 0.0
+    return SimulationReport(
+        controller=config.controller,
+        rmse_m=math.sqrt((sq_xy + sq_z) / n),
+        rmse_xy_m=math.sqrt(sq_xy / n),
+        rmse_z_m=math.sqrt(sq_z / n),
+        max_error_m=max_err,
+        disturbance_estimate_rel_rmse=(
+            math.sqrt(sq_dist_err_xy / sq_dist_xy) if has_observer else None
+        ),
+        disturbance_estimate_rel_rmse_z=(
+            math.sqrt(sq_dist_err_z / sq_dist_z) if has_observer and sq_dist_z > 0 else None
+        ),
+        sim_time_s=done * dt,
+        wall_time_s=wall,
+        real_time_factor=done * dt / wall if wall > 0 else math.inf,
+        controller_us_per_step=1e6 * ctrl_s / n,
+        seed=config.seed,
+        gust_profile=config.gust_profile_name,
+        robust=config.robust,
+        rate_hz=config.rate_hz,
+        steps=done,
+        diverged=diverged,
+        saturated_steps=saturated,
+        actuator_activity_rad_s2=activity / max(done - 1, 1),
+    )

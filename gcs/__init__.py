@@ -1,0 +1,1 @@
+"""Ground-station library of mars-sitl (MAVLink client side)."""

@@ -1,0 +1,1 @@
+"""MCAP telemetry recording and reading for mars-sitl."""
