@@ -29,9 +29,6 @@ DIVERGENCE_ERROR_M = 50.0  # a tracking error this large means the flight is los
 # The robustness case of CONTROL.md §9.
 ROBUST_ACTUATOR_LAG_S = 0.020
 ROBUST_ROTATIONAL_DAMPING_SCALE = 1.5
-ROBUST_NAV_SIGMA_M = 0.01
-ROBUST_NAV_BANDWIDTH_RAD_S = 2.0
-ROBUST_NAV_WHITE_SIGMA_M = 5e-5
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,9 +104,7 @@ def simulate(config: SimulationConfig) -> SimulationReport:
         plant_params, trimmed_hover(plant_params, ref0.pos_enu_m, ref0.yaw_rad, wind0)
     )
     if config.robust:
-        navigation = NavigationError(
-            ROBUST_NAV_SIGMA_M, ROBUST_NAV_BANDWIDTH_RAD_S, ROBUST_NAV_WHITE_SIGMA_M, dt, rng_nav
-        )
+        navigation = NavigationError.robust_case(dt, rng_nav)
     else:
         navigation = NavigationError.ideal()
 
