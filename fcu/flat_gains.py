@@ -27,6 +27,7 @@ class FlatGains:
         maximum=1.0,
         unit="bool",
         description="1: feed d_known forward (mode ff); 0: leave it to the observer (lumped)",
+        integer=True,
     )
     xy_c1: float = param(
         2.0,

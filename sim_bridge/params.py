@@ -35,6 +35,7 @@ class ParamSpec:
     maximum: float
     unit: str
     description: str
+    integer: bool = False  # sent as MAV_PARAM_TYPE_INT32 (enums, flags, counts)
 
     def check(self, value: float) -> float:
         """Return ``value`` as a float, or raise :class:`ParamError` saying why it is refused."""
@@ -43,6 +44,8 @@ class ParamSpec:
         value = float(value)
         if not math.isfinite(value):
             raise ParamError(f"parameter {self.name} must be finite, got {value}")
+        if self.integer and value != round(value):
+            raise ParamError(f"parameter {self.name} takes whole numbers, got {value:g}")
         if not self.minimum <= value <= self.maximum:
             raise ParamError(
                 f"parameter {self.name} = {value:g} is outside [{self.minimum:g}, {self.maximum:g}]"
@@ -59,13 +62,21 @@ def param(
     maximum: float,
     unit: str,
     description: str,
+    integer: bool = False,
 ) -> Any:
     """Declare a dataclass field as a parameter-table row."""
     if len(name) > PARAM_NAME_MAX_CHARS:
         raise ValueError(f"parameter name {name!r} is longer than {PARAM_NAME_MAX_CHARS} chars")
     if not minimum <= default <= maximum:
         raise ValueError(f"default of {name} is outside its own range")
-    meta = {"name": name, "min": minimum, "max": maximum, "unit": unit, "doc": description}
+    meta = {
+        "name": name,
+        "min": minimum,
+        "max": maximum,
+        "unit": unit,
+        "doc": description,
+        "integer": integer,
+    }
     return dataclasses.field(default=default, metadata={"param": meta})
 
 
@@ -85,6 +96,7 @@ def param_specs(table: type | object) -> tuple[ParamSpec, ...]:
                 maximum=meta["max"],
                 unit=meta["unit"],
                 description=meta["doc"],
+                integer=meta["integer"],
             )
         )
     return tuple(rows)
