@@ -12,6 +12,23 @@ import math
 from sim_bridge.state import Vec3
 
 
+def euler_rates_to_body_rates_flu(euler_rad: Vec3, euler_rate_rad_s: Vec3) -> Vec3:
+    """Body angular rate omega (FLU, rad/s) from ZYX Euler angles and their rates (rad/s).
+
+    omega = W(eta) eta_dot with W = [[1, 0, -s_theta], [0, c_phi, s_phi c_theta],
+    [0, -s_phi, c_phi c_theta]]; yaw does not enter W.
+    """
+    phi, theta, _ = euler_rad
+    dphi, dtheta, dpsi = euler_rate_rad_s
+    sp, cp = math.sin(phi), math.cos(phi)
+    st, ct = math.sin(theta), math.cos(theta)
+    return (
+        dphi - st * dpsi,
+        cp * dtheta + sp * ct * dpsi,
+        -sp * dtheta + cp * ct * dpsi,
+    )
+
+
 def euler_accel_to_torque_flu(
     euler_rad: Vec3, euler_rate_rad_s: Vec3, euler_acc_rad_s2: Vec3, inertia_kgm2: Vec3
 ) -> Vec3:
@@ -22,10 +39,7 @@ def euler_accel_to_torque_flu(
     jx, jy, jz = inertia_kgm2
     sp, cp = math.sin(phi), math.cos(phi)
     st, ct = math.sin(theta), math.cos(theta)
-    # omega = W eta_dot
-    wx = dphi - st * dpsi
-    wy = cp * dtheta + sp * ct * dpsi
-    wz = -sp * dtheta + cp * ct * dpsi
+    wx, wy, wz = euler_rates_to_body_rates_flu(euler_rad, euler_rate_rad_s)
     # W eta_ddot + W_dot eta_dot
     ax = a1 - st * a3 - ct * dtheta * dpsi
     ay = cp * a2 + sp * ct * a3 - sp * dphi * dtheta + (cp * ct * dphi - sp * st * dtheta) * dpsi
@@ -47,9 +61,7 @@ def torque_flu_to_euler_accel(
     jx, jy, jz = inertia_kgm2
     sp, cp = math.sin(phi), math.cos(phi)
     st, ct = math.sin(theta), math.cos(theta)
-    wx = dphi - st * dpsi
-    wy = cp * dtheta + sp * ct * dpsi
-    wz = -sp * dtheta + cp * ct * dpsi
+    wx, wy, wz = euler_rates_to_body_rates_flu(euler_rad, euler_rate_rad_s)
     # body angular acceleration alpha = J^-1 (tau - omega x J omega)
     alx = (torque_flu_nm[0] - (jz - jy) * wy * wz) / jx
     aly = (torque_flu_nm[1] - (jx - jz) * wz * wx) / jy
