@@ -82,13 +82,6 @@ def trimmed_hover(
     return VehicleState(time_s, pos_enu_m, (0.0, 0.0, 0.0), (phi, theta, yaw_rad), (0.0, 0.0, 0.0))
 
 
-def hover_thrust_mps2(params: VehicleParams, state: VehicleState, wind_enu_mps: Vec3) -> float:
-    """u1 that holds ``state`` at zero vertical acceleration in ``wind_enu_mps``."""
-    phi, theta, _ = state.euler_rad
-    w_z = -params.drag_z_per_s * (state.vel_enu_mps[2] - wind_enu_mps[2])
-    return (params.gravity_mps2 - w_z) / (math.cos(theta) * math.cos(phi))
-
-
 class CoaxialPlant:
     """The simulated vehicle: rotor commands in, rigid-body motion out.
 
