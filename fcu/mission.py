@@ -17,9 +17,8 @@ from dataclasses import asdict, dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-DEG_E7_PER_DEG = 1e7
-LAT_LIMIT_DEG = 90.0
-LON_LIMIT_DEG = 180.0
+from sim_bridge.geodesy import DEGE7_PER_DEG, LAT_LIMIT_DEG, LON_LIMIT_DEG
+
 ALT_LIMIT_M = 10_000.0  # beyond ±10 km the item is a unit or frame mistake, not a Mars flight
 DEFAULT_MAX_ITEMS = 500
 
@@ -95,12 +94,12 @@ class MissionItem:
     @property
     def lat_deg(self) -> float:
         """Latitude in degrees (meaningful in global frames only)."""
-        return self.x / DEG_E7_PER_DEG
+        return self.x / DEGE7_PER_DEG
 
     @property
     def lon_deg(self) -> float:
         """Longitude in degrees (meaningful in global frames only)."""
-        return self.y / DEG_E7_PER_DEG
+        return self.y / DEGE7_PER_DEG
 
     def params(self) -> tuple[float, float, float, float]:
         """``(param1, param2, param3, param4)``."""

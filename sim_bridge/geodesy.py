@@ -23,7 +23,7 @@ MARS_RADIUS_M = 3_389_500.0  # IAU mean radius of the Mars sphere (ARCHITECTURE.
 LAT_LIMIT_DEG = 90.0
 LON_LIMIT_DEG = 180.0
 
-_DEGE7_PER_DEG = 10_000_000
+DEGE7_PER_DEG = 10_000_000  # MAVLink int32 latitude/longitude units per degree
 
 AngleKind = Literal["lat", "lon"]
 
@@ -70,7 +70,7 @@ def to_degE7(deg: float, *, kind: AngleKind) -> int:
     or for non-finite input.
     """
     _check_deg(deg, kind)
-    return round(deg * _DEGE7_PER_DEG)
+    return round(deg * DEGE7_PER_DEG)
 
 
 def from_degE7(value: int, *, kind: AngleKind) -> float:
@@ -78,9 +78,9 @@ def from_degE7(value: int, *, kind: AngleKind) -> float:
     if isinstance(value, bool) or not isinstance(value, int):
         raise ValueError(f"degE7 {kind} must be an int, got {value!r}")
     limit = _limit_deg(kind)
-    if abs(value) > limit * _DEGE7_PER_DEG:
+    if abs(value) > limit * DEGE7_PER_DEG:
         raise ValueError(f"{kind} {value} degE7 is outside [-{limit:g}, {limit:g}] deg")
-    return value / _DEGE7_PER_DEG
+    return value / DEGE7_PER_DEG
 
 
 def _geo_to_mcmf(point: GeoPoint) -> Vec3:
