@@ -13,13 +13,17 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from fcu.controllers import CONTROLLERS
+from fcu.launcher import LaunchError, run_sitl
 from fcu.simulation import SimulationConfig, SimulationReport, simulate
 from fcu.trajectory import TrajectoryError, resolve_trajectory
+from sim_bridge.app import parse_speed
 from sim_bridge.gust_profile import GustProfileError, resolve_gust_profile
+from sim_bridge.ports import API_BIND_BASE, GCS_BIND_BASE, HIL_BASE_PORT, default_api_port
 
 DEFAULT_GUSTS = "S2_moderate"
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
+EXIT_LAUNCH_FAILED = 1
 
 
 class CliError(Exception):
@@ -90,7 +94,64 @@ def build_parser() -> argparse.ArgumentParser:
         "1 cm smooth navigation error",
     )
     sim.add_argument("--report", type=Path, default=None, help="also write the report as JSON")
+    add_run_parser(sub)
     return parser
+
+
+def _port(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
+    if not 1 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"a UDP port is 1..65535, got {value}")
+    return value
+
+
+def _instance(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 0 <= value <= 99:
+        raise argparse.ArgumentTypeError(f"the instance must be 0..99, got {value}")
+    return value
+
+
+def _sysid(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 1 <= value <= 255:
+        raise argparse.ArgumentTypeError(f"a system id is 1..255, got {value}")
+    return value
+
+
+def add_run_parser(sub: argparse._SubParsersAction) -> None:
+    run = sub.add_parser(
+        "run",
+        help="start the simulator and the FCU as two processes talking MAVLink (SITL)",
+        description="Start SITL: the simulator (HIL server) and the FCU, in lockstep over UDP.",
+    )
+    run.add_argument("--speed", type=parse_speed, default=1.0, help="1 (real time), k or max")
+    run.add_argument("--rate", type=_positive_float, default=400.0, help="step rate in Hz")
+    run.add_argument("--instance", type=_instance, default=0, help="shifts every port by i")
+    run.add_argument("--controller", choices=CONTROLLERS, default="feso")
+    run.add_argument("--gusts", default="calm", help="gust profile: file, bundled name or calm")
+    run.add_argument("--seed", type=_seed, default=0)
+    run.add_argument(
+        "--duration", type=_positive_float, default=None, help="simulated seconds, then stop"
+    )
+    run.add_argument("--gcs-port", type=_port, default=14550, help="GCS link sends to this port")
+    run.add_argument("--api-port", type=_port, default=None, help="API link sends here")
+    run.add_argument("--sysid", type=_sysid, default=None, help="system id (default 1+instance)")
+    run.add_argument("--sim-port", type=_port, default=None, help="HIL port (4560+instance)")
+    run.add_argument("--gcs-bind-port", type=_port, default=None, help="default 18570+instance")
+    run.add_argument("--api-bind-port", type=_port, default=None, help="default 14580+instance")
+    run.add_argument(
+        "--truth-csv", type=Path, default=None, help="simulator writes the ground truth here"
+    )
 
 
 def format_report(report: SimulationReport) -> str:
@@ -150,11 +211,63 @@ def run_simulate(args: argparse.Namespace) -> int:
     return EXIT_DIVERGED if report.diverged else 0
 
 
+def run_sitl_command(args: argparse.Namespace) -> int:
+    try:
+        resolve_gust_profile(args.gusts)  # refuse a bad profile before starting anything
+    except GustProfileError as exc:
+        raise CliError(str(exc)) from None
+    i = args.instance
+    sysid = args.sysid if args.sysid is not None else 1 + i
+    sim_port = args.sim_port if args.sim_port is not None else HIL_BASE_PORT + i
+    gcs_bind = args.gcs_bind_port if args.gcs_bind_port is not None else GCS_BIND_BASE + i
+    api_bind = args.api_bind_port if args.api_bind_port is not None else API_BIND_BASE + i
+    api_port = args.api_port if args.api_port is not None else default_api_port(i)
+    speed = "max" if args.speed is None else f"{args.speed:g}"
+    sim_args = [
+        f"--instance={i}",
+        f"--sysid={sysid}",
+        f"--speed={speed}",
+        f"--rate={args.rate:g}",
+        f"--gusts={args.gusts}",
+        f"--seed={args.seed}",
+        f"--port={sim_port}",
+    ]
+    if args.truth_csv is not None:
+        sim_args.append(f"--truth-csv={args.truth_csv}")
+    if args.duration is not None:
+        sim_args.append(f"--max-steps={round(args.duration * args.rate)}")
+    fcu_args = [
+        f"--instance={i}",
+        f"--sysid={sysid}",
+        f"--rate={args.rate:g}",
+        f"--controller={args.controller}",
+        f"--gcs-port={args.gcs_port}",
+        f"--api-port={api_port}",
+        f"--sim-port={sim_port}",
+        f"--gcs-bind-port={gcs_bind}",
+        f"--api-bind-port={api_bind}",
+    ]
+    banner = (
+        f"mars-sitl: vehicle {sysid} (instance {i}), {args.controller}, speed {speed},"
+        f" {args.rate:g} Hz\n"
+        f"  GCS link  udp 127.0.0.1:{gcs_bind} -> 127.0.0.1:{args.gcs_port}\n"
+        f"  API link  udp 127.0.0.1:{api_bind} -> 127.0.0.1:{api_port}\n"
+        f"  simulator udp 127.0.0.1:{sim_port} (HIL lockstep)"
+    )
+    try:
+        return run_sitl(sim_args, fcu_args, banner)
+    except LaunchError as exc:
+        print(f"mars-sitl: {exc}", file=sys.stderr)
+        return EXIT_LAUNCH_FAILED
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.command == "simulate":
             return run_simulate(args)
+        if args.command == "run":
+            return run_sitl_command(args)
     except CliError as exc:
         print(f"mars-sitl: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

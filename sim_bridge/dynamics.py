@@ -3,6 +3,9 @@
 x = [x, y, z, vx, vy, vz, phi, theta, psi, dphi, dtheta, dpsi] in world ENU with ZYX Euler
 angles. Translational drag acts on the velocity relative to the air, so a wind v_w enters as
 the disturbance d = c * v_w. Inputs and wind are held over each step (zero-order hold).
+
+``CoaxialPlant`` can stand on a flat ground: landed on its skids, friction and the ground
+reaction hold it still until the rotor thrust exceeds its weight.
 """
 
 from __future__ import annotations
@@ -12,6 +15,11 @@ import math
 from sim_bridge.actuators import ActuatorCommands, AppliedInputs, unmix
 from sim_bridge.state import Vec3, VehicleState
 from sim_bridge.vehicle import VehicleParams
+
+# Touchdowns faster than this count as hard landings. PX4's automatic final descent
+# (MPC_LAND_SPEED, 0.7 m/s) and ArduPilot's (LAND_SPEED, 0.5 m/s) stay below it, so a normal
+# landing never counts; twice those speeds is a fall rather than a landing.
+HARD_LANDING_MPS = 1.0
 
 
 def derivatives(
@@ -87,9 +95,24 @@ class CoaxialPlant:
 
     Commands pass the simulator's mixer (saturating there), then the optional first-order lag
     of u2..u4 (``params.actuator_lag_s``, discretised exactly), then RK4 over one step.
+
+    With ``ground_alt_m`` (ENU z of a flat ground, m) the vehicle cannot sink below it: after
+    a step that ends at or below the ground while not climbing, it rests there with zero
+    velocity, roll, pitch and rates; yaw and horizontal position are kept and then held (skids
+    with friction). ``on_ground`` says whether it rests, ``touchdowns`` and ``hard_landings``
+    count its arrivals (the latter faster than HARD_LANDING_MPS). It lifts off when the
+    thrust exceeds its weight, because the step from rest then ends above the ground. ``None``
+    (the default) means free flight with no ground, step for step the same numbers as without
+    this feature.
     """
 
-    def __init__(self, params: VehicleParams, initial: VehicleState) -> None:
+    def __init__(
+        self,
+        params: VehicleParams,
+        initial: VehicleState,
+        *,
+        ground_alt_m: float | None = None,
+    ) -> None:
         self.params = params
         self._x = initial.to_vector()
         self._time_s = initial.time_s
@@ -98,6 +121,22 @@ class CoaxialPlant:
         self.rejected_commands = 0
         self.last_applied: AppliedInputs | None = None
         self._last_valid = ActuatorCommands.idle()
+        # mean ENU acceleration over the last step, (v_end - v_start) / dt: what an
+        # accelerometer's delta-velocity integrates; before the first step, unaccelerated
+        self.last_acc_enu_mps2: Vec3 = (0.0, 0.0, 0.0)
+        self.ground_alt_m = ground_alt_m
+        self.on_ground = False
+        self.touchdowns = 0
+        self.hard_landings = 0  # touchdowns faster than HARD_LANDING_MPS
+        self.last_touchdown_mps = 0.0  # sink rate at the latest touchdown
+        if ground_alt_m is not None:
+            if not math.isfinite(ground_alt_m):
+                raise ValueError(f"ground altitude must be finite, got {ground_alt_m}")
+            if self._x[2] < ground_alt_m:
+                raise ValueError(
+                    f"initial altitude {self._x[2]:g} m is below the ground at {ground_alt_m:g} m"
+                )
+            self.on_ground = self._x[2] == ground_alt_m
 
     @property
     def state(self) -> VehicleState:
@@ -147,6 +186,36 @@ class CoaxialPlant:
                 lagged[i] += blend * (acc[i] - lagged[i])
             acc = (lagged[0], lagged[1], lagged[2])
         u = (applied.u1_mps2, acc[0], acc[1], acc[2])
-        self._x = rk4_step(x, u, wind_enu_mps, dt_s, self.params)
+        x_next = rk4_step(x, u, wind_enu_mps, dt_s, self.params)
+        if self.ground_alt_m is not None:
+            self._contact(x, x_next, self.ground_alt_m)
+        self.last_acc_enu_mps2 = (
+            (x_next[3] - x[3]) / dt_s,
+            (x_next[4] - x[4]) / dt_s,
+            (x_next[5] - x[5]) / dt_s,
+        )
+        self._x = x_next
         self._time_s += dt_s
         return self.state
+
+    def _contact(self, x_prev: list[float], x: list[float], ground_alt_m: float) -> None:
+        """Put ``x`` (the state after a step from ``x_prev``, changed in place) to rest on the
+        ground if the step ended below it, or on it while not climbing; count the touchdown."""
+        z, vz = x[2], x[5]
+        if z > ground_alt_m or (z == ground_alt_m and vz > 0.0):
+            self.on_ground = False
+            return
+        if self.on_ground:
+            # friction holds the skids where they stand, against wind drag and yaw torque
+            x[0], x[1], x[8] = x_prev[0], x_prev[1], x_prev[8]
+        else:
+            sink_mps = max(-vz, 0.0)
+            self.touchdowns += 1
+            self.last_touchdown_mps = sink_mps
+            if sink_mps > HARD_LANDING_MPS:
+                self.hard_landings += 1
+        self.on_ground = True
+        x[2] = ground_alt_m
+        x[3] = x[4] = x[5] = 0.0
+        x[6] = x[7] = 0.0  # level on the skids, yaw kept
+        x[9] = x[10] = x[11] = 0.0

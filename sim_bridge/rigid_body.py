@@ -29,6 +29,24 @@ def euler_rates_to_body_rates_flu(euler_rad: Vec3, euler_rate_rad_s: Vec3) -> Ve
     )
 
 
+def body_rates_flu_to_euler_rates(euler_rad: Vec3, omega_flu_rad_s: Vec3) -> Vec3:
+    """ZYX Euler-angle rates (rad/s) from the body angular rate omega (FLU, rad/s).
+
+    eta_dot = W(eta)^-1 omega, the inverse of ``euler_rates_to_body_rates_flu``; singular at
+    theta = +-pi/2 (gimbal lock), where psi_dot is not defined.
+    """
+    phi, theta, _ = euler_rad
+    wx, wy, wz = omega_flu_rad_s
+    sp, cp = math.sin(phi), math.cos(phi)
+    ct = math.cos(theta)
+    tt = math.sin(theta) / ct
+    return (
+        wx + sp * tt * wy + cp * tt * wz,
+        cp * wy - sp * wz,
+        (sp * wy + cp * wz) / ct,
+    )
+
+
 def euler_accel_to_torque_flu(
     euler_rad: Vec3, euler_rate_rad_s: Vec3, euler_acc_rad_s2: Vec3, inertia_kgm2: Vec3
 ) -> Vec3:

@@ -1,0 +1,168 @@
+"""SITL speed: lockstep real-time factor against a bare ping-pong baseline measured in the same run.
+
+1. Baseline: two processes exchange the frames of one lockstep step (ODOMETRY +
+   HIL_STATE_QUATERNION + HIL_SENSOR one way, HIL_ACTUATOR_CONTROLS back) with pymavlink's codec
+   and nothing else, 8000 times: the ceiling any lockstep SITL in Python has on this machine.
+2. ``mars-sitl run --speed max``: a ~60 s mission (take-off, a 10 m square with holds, land) in
+   gusts S2, flown through the GCS link; the figure is the simulator's real-time factor from
+   lift-off to the last step (logging does not exist yet, so it is off).
+3. ``mars-sitl run --speed 1``: 20 s including a take-off; the figure is simulated over wall
+   time, which should be 1 within 1 %.
+
+Run: ``python benchmarks/bench_sitl.py``. Prints one line per figure.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import re
+import socket
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from pymavlink.dialects.v20 import common as mavlink2
+from sitl_harness import GroundStation, running_sitl
+
+from sim_bridge import hil_codec
+from sim_bridge.actuators import ActuatorCommands
+from sim_bridge.geodesy import LocalTangentPlane, to_degE7
+from sim_bridge.imu import ImuSample
+from sim_bridge.state import VehicleState
+
+RATE_HZ = 400.0
+PING_PONG_STEPS = 8000
+
+
+def _echo_fcu(port_queue: mp.Queue, steps: int) -> None:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    port_queue.put(sock.getsockname()[1])
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    for _ in range(steps):
+        data, addr = sock.recvfrom(65535)
+        msgs = mav.parse_buffer(data)
+        sensor = msgs[-1]
+        fields = hil_codec.actuator_controls_fields(
+            ActuatorCommands(0.5, 0.5, 0.0, 0.0), sensor.time_usec, True
+        )
+        sock.sendto(mavlink2.MAVLink_hil_actuator_controls_message(**fields).pack(mav), addr)
+
+
+def ping_pong_rtf() -> float:
+    queue: mp.Queue = mp.Queue()
+    child = mp.Process(target=_echo_fcu, args=(queue, PING_PONG_STEPS))
+    child.start()
+    port = queue.get(timeout=20)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=25)
+    ltp = LocalTangentPlane()
+    state = VehicleState.hover((1.0, 2.0, 3.0))
+    start = time.perf_counter()
+    for k in range(PING_PONG_STEPS):
+        t_us = round(k * 1e6 / RATE_HZ)
+        frame = b"".join(
+            (
+                mavlink2.MAVLink_odometry_message(**hil_codec.odometry_fields(state, t_us)).pack(
+                    mav
+                ),
+                mavlink2.MAVLink_hil_state_quaternion_message(
+                    **hil_codec.hil_state_fields(
+                        state, (0.0, 0.0, 0.0), ltp, t_us, gravity_mps2=3.711
+                    )
+                ).pack(mav),
+                mavlink2.MAVLink_hil_sensor_message(
+                    **hil_codec.hil_sensor_fields(
+                        ImuSample(t_us, (0.0, 0.0, -3.711), (0.0, 0.0, 0.0))
+                    )
+                ).pack(mav),
+            )
+        )
+        sock.sendto(frame, ("127.0.0.1", port))
+        data, _ = sock.recvfrom(65535)
+        mav.parse_buffer(data)
+    wall = time.perf_counter() - start
+    child.join(10)
+    return PING_PONG_STEPS / RATE_HZ / wall
+
+
+def _item(seq: int, command: int, east: float, north: float, up: float, **params: float):
+    geo = LocalTangentPlane().to_geo((east, north, 0.0))
+    fields = {
+        "seq": seq,
+        "frame": mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        "command": command,
+        "current": int(seq == 0),
+        "autocontinue": 1,
+        "param1": 0.0,
+        "param2": 0.5,
+        "param3": 0.0,
+        "param4": math.nan,
+        "x": to_degE7(geo.lat_deg, kind="lat"),
+        "y": to_degE7(geo.lon_deg, kind="lon"),
+        "z": up,
+        "mission_type": 0,
+    }
+    fields.update(params)
+    return fields
+
+
+def minute_mission() -> list[dict[str, float]]:
+    wp = mavlink2.MAV_CMD_NAV_WAYPOINT
+    return [
+        _item(0, mavlink2.MAV_CMD_NAV_TAKEOFF, 0, 0, 3),
+        _item(1, wp, 10, 0, 3, param1=1.0),
+        _item(2, wp, 10, 10, 3, param1=1.0),
+        _item(3, wp, 0, 10, 3, param1=1.0),
+        _item(4, wp, 0, 0, 3, param1=1.0),
+        _item(5, mavlink2.MAV_CMD_NAV_LAND, 0, 0, 0, param2=0.0),
+    ]
+
+
+def sitl_flight(speed: str, duration_s: float | None) -> tuple[str, float]:
+    extra = () if duration_s is None else (f"--duration={duration_s:g}",)
+    with running_sitl(speed=speed, gusts="S2_moderate", seed=1, extra=extra) as sitl:
+        gcs = GroundStation(sitl)
+        gcs.wait_heartbeat()
+        if gcs.upload_mission(minute_mission()) != mavlink2.MAV_MISSION_ACCEPTED:
+            raise SystemExit("mission upload refused")
+        gcs.command(mavlink2.MAV_CMD_MISSION_START, 0, 5)
+        deadline = time.monotonic() + 300.0
+        while sitl.process.poll() is None and time.monotonic() < deadline:
+            msg = gcs.receive(0.5)
+            landed_and_disarmed = (
+                msg is not None
+                and msg.get_type() == "HEARTBEAT"
+                and msg.get_srcComponent() == 1
+                and not msg.base_mode & 128
+                and bool(gcs.reached)
+            )
+            if landed_and_disarmed and duration_s is None:
+                break
+        gcs.close()
+    text = "\n".join(sitl.lines)
+    flight = re.search(r"in flight ([\d.]+) s simulated at ([\d.]+)x", text)
+    overall = re.search(r"([\d.]+)x real time", text)
+    if flight is None or overall is None:
+        raise SystemExit(f"no speed figures in the output:\n{text}")
+    return flight.group(0), float(flight.group(2) if duration_s is None else overall.group(1))
+
+
+def main() -> None:
+    baseline = ping_pong_rtf()
+    print(f"baseline ping-pong (pymavlink codec, 2 processes): {baseline:.2f}x real time")
+    line, rtf = sitl_flight("max", None)
+    print(
+        f"mars-sitl run --speed max, 60 s mission in gusts S2: {line} "
+        f"({rtf / baseline:.0%} of the baseline); target >= 5x"
+    )
+    line, rtf = sitl_flight("1", 20.0)
+    print(f"mars-sitl run --speed 1, 20 s: {rtf:.4f}x real time (error {abs(rtf - 1):.2%})")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,5 @@
+import sys
+
+from fcu.app import main
+
+sys.exit(main())

@@ -1,0 +1,136 @@
+"""The FCU process: builds the links and the node, runs until SIGINT/SIGTERM.
+
+``python -m fcu`` (started by ``mars-sitl run``): binds the GCS link (18570+i, sends to
+``--gcs-port``), the API link (14580+i, sends to ``--api-port``) and an ephemeral port for the
+HIL link to the simulator at 4560+i; prints the ports and ``ready``. Bad input or a taken port:
+one sentence on stderr, exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import socket
+import sys
+from collections.abc import Sequence
+
+from fcu.controllers import CONTROLLERS
+from fcu.fcu_node import AUTOPILOT_COMPONENT_ID, FcuLinks, FcuNode
+from fcu.fcu_params import FcuParams, controller_type
+from sim_bridge.geodesy import LocalTangentPlane
+from sim_bridge.mavlink_link import LOOPBACK, PortInUseError, UdpLink, bind_udp
+from sim_bridge.params import with_params
+from sim_bridge.ports import (
+    API_BIND_BASE,
+    GCS_BIND_BASE,
+    GCS_REMOTE_DEFAULT,
+    HIL_BASE_PORT,
+    default_api_port,
+)
+
+EXIT_BAD_INPUT = 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m fcu", description=__doc__.split("\n")[0])
+    p.add_argument("--instance", type=int, default=0)
+    p.add_argument("--sysid", type=int, default=None, help="system id (default 1+instance)")
+    p.add_argument("--rate", type=float, default=400.0, help="control rate in Hz (= sim rate)")
+    p.add_argument("--controller", choices=CONTROLLERS, default="feso")
+    p.add_argument("--gcs-port", type=int, default=GCS_REMOTE_DEFAULT)
+    p.add_argument("--api-port", type=int, default=None, help="default 14540+instance")
+    p.add_argument("--sim-port", type=int, default=None, help="default 4560+instance")
+    p.add_argument("--bind", default=LOOPBACK, help="address to bind (default 127.0.0.1)")
+    p.add_argument("--gcs-bind-port", type=int, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--api-bind-port", type=int, default=None, help=argparse.SUPPRESS)
+    return p
+
+
+def _check_port(value: int, what: str) -> int:
+    if not 1 <= value <= 65535:
+        raise ValueError(f"{what} {value} is not a UDP port (1..65535)")
+    return value
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    stop_requested = False
+
+    def request_stop(signum: int, frame: object) -> None:
+        del signum, frame
+        nonlocal stop_requested
+        stop_requested = True
+
+    signal.signal(signal.SIGTERM, request_stop)
+    signal.signal(signal.SIGINT, request_stop)
+    i = args.instance
+    system_id = args.sysid if args.sysid is not None else 1 + i
+    sockets = []
+    try:
+        if not 0 <= i <= 99:
+            raise ValueError(f"instance {i} is outside 0..99")
+        if not 1 <= system_id <= 255:
+            raise ValueError(f"system id {system_id} is outside 1..255")
+        if not (math.isfinite(args.rate) and 10.0 <= args.rate <= 2000.0):
+            raise ValueError(f"rate must be between 10 and 2000 Hz, got {args.rate:g}")
+        gcs_remote = _check_port(args.gcs_port, "--gcs-port")
+        api_remote = _check_port(
+            args.api_port if args.api_port is not None else default_api_port(i), "--api-port"
+        )
+        sim_port = _check_port(
+            args.sim_port if args.sim_port is not None else HIL_BASE_PORT + i, "--sim-port"
+        )
+        gcs_bind = args.gcs_bind_port if args.gcs_bind_port is not None else GCS_BIND_BASE + i
+        api_bind = args.api_bind_port if args.api_bind_port is not None else API_BIND_BASE + i
+        gcs_sock = bind_udp(args.bind, gcs_bind, "FCU GCS link")
+        sockets.append(gcs_sock)
+        api_sock = bind_udp(args.bind, api_bind, "FCU API link")
+        sockets.append(api_sock)
+        hil_sock = bind_udp(args.bind, 0, "FCU HIL link")
+        sockets.append(hil_sock)
+    except (PortInUseError, ValueError) as exc:
+        for sock in sockets:
+            sock.close()
+        print(f"fcu: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    sim_host = LOOPBACK if args.bind in ("0.0.0.0", "") else args.bind
+
+    def link(name: str, sock: socket.socket, remote: tuple[str, int]) -> UdpLink:
+        return UdpLink(
+            name,
+            sock,
+            remote=remote,
+            source_system=system_id,
+            source_component=AUTOPILOT_COMPONENT_ID,
+        )
+
+    links = FcuLinks(
+        hil=link("hil", hil_sock, (sim_host, sim_port)),
+        gcs=link("gcs", gcs_sock, (LOOPBACK, gcs_remote)),
+        api=link("api", api_sock, (LOOPBACK, api_remote)),
+    )
+    fcu_params = with_params(FcuParams(), {"CTRL_TYPE": controller_type(args.controller)})
+    node = FcuNode(
+        links,
+        system_id=system_id,
+        rate_hz=args.rate,
+        fcu_params=fcu_params,
+        ltp=LocalTangentPlane(),
+    )
+    print(
+        f"fcu: system {system_id}; GCS link udp {args.bind}:{links.gcs.local_port} -> {gcs_remote};"
+        f" API link udp {args.bind}:{links.api.local_port} -> {api_remote};"
+        f" simulator udp {sim_host}:{sim_port}",
+        flush=True,
+    )
+    print("ready", flush=True)
+    counters = node.run(lambda: stop_requested)
+    print(
+        f"fcu: {counters.steps} control steps, {counters.stalls} stalls,"
+        f" {counters.commands} commands, {counters.forwarded} forwarded",
+        flush=True,
+    )
+    for each in links.all():
+        each.close()
+    return 0

@@ -1,0 +1,43 @@
+"""Failsafe monitors (pure; times are passed in).
+
+* GCS link loss (mavlink-protocol.md §6): a HEARTBEAT of type GCS refreshes the link, from any
+  system, as in PX4. The loss is declared once the link has been seen and then stays silent for
+  ``FS_GCS_TIMEOUT`` seconds of *wall-clock* time (ARCHITECTURE.md: timeouts that concern a
+  GCS are wall-clock, which also keeps the failsafe honest at ``--speed max``, the problem
+  ArduPilot and PX4 users hit with speed-ups, §6.2-6.3). It fires once per loss.
+* Simulator data loss: no HIL sensor frame for ``FS_SIM_TIMEOUT`` wall seconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(slots=True)
+class LinkWatch:
+    """Presence of a peer from its last message time; ``lost`` fires once per outage."""
+
+    timeout_s: float
+    last_seen_s: float | None = None
+    lost: bool = False
+    outages: int = 0
+
+    def seen(self, now_s: float) -> bool:
+        """Record a message; True if this ends an outage (the link is regained)."""
+        regained = self.lost
+        self.last_seen_s = now_s
+        self.lost = False
+        return regained
+
+    def check(self, now_s: float) -> bool:
+        """True exactly once when the link has just been declared lost."""
+        if self.lost or self.last_seen_s is None:
+            return False
+        if now_s - self.last_seen_s >= self.timeout_s:
+            self.lost = True
+            self.outages += 1
+            return True
+        return False
+
+    def silence_s(self, now_s: float) -> float | None:
+        return None if self.last_seen_s is None else now_s - self.last_seen_s

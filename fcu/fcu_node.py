@@ -1,0 +1,592 @@
+"""The FCU process's MAVLink module: links, routing, and the services a ground station uses.
+
+Everything that touches the wire in the flight stack is here; the behaviour lives in pure
+cores (commander, navigator, mission server, parameter server, telemetry, control loop) that
+this module feeds with decoded messages and whose answers it packs and sends.
+
+Clocks (ARCHITECTURE.md "Time"): the control step, the navigator and the mission hold times
+run on the simulator's ``time_usec``, counted from the step at which the vehicle was first
+armed (the *flight clock*; 0 before), so that the same mission with the same seed computes
+the same numbers however long it waited on the pad; heartbeats, telemetry rates, protocol
+retries and the GCS-loss failsafe run on the wall clock. Telemetry stamps (``time_boot_ms``,
+``time_usec``) are the simulator's own time.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fcu import commander as cmd
+from fcu.commander import ArmCheck, Commander, CommandRequest
+from fcu.control_loop import IDLE, ControlLoop, LoopOutput
+from fcu.failsafe import LinkWatch
+from fcu.fcu_params import (
+    GCS_ACTION_HOLD,
+    GCS_ACTION_LAND,
+    GCS_ACTION_RTL,
+    FcuParams,
+    controller_name,
+)
+from fcu.flat_gains import FlatGains
+from fcu.flight_modes import FlightMode, base_mode, encode
+from fcu.mission import MissionItem
+from fcu.mission_protocol import (
+    MissionServer,
+    Partner,
+    SendAck,
+    SendCount,
+    SendCurrent,
+    SendItem,
+    SendRequestInt,
+    SendStatusText,
+)
+from fcu.nav_params import NavParams
+from fcu.navigator import CurrentChanged, ItemReached, Navigator, NavigatorOutput, StatusText
+from fcu.telemetry_messages import TelemetrySnapshot, build
+from fcu.telemetry_streams import StreamScheduler
+from sim_bridge import hil_codec
+from sim_bridge.geodesy import LocalTangentPlane, to_degE7
+from sim_bridge.mavlink_link import Router, UdpLink, message_target
+from sim_bridge.param_server import ParameterServer
+from sim_bridge.param_service import PARAM_MESSAGES, addressed_to, handle_param_message
+from sim_bridge.state import VehicleState
+from sim_bridge.vehicle import VehicleParams
+
+AUTOPILOT_COMPONENT_ID = 1  # QGC and MAVSDK only take component 1 for the autopilot (§2.1)
+HEARTBEAT_PERIOD_S = 1.0
+MISSION_CURRENT_PERIOD_S = 1.0  # §2.6: streamed at 1 Hz and on change
+STATUSTEXT_CHARS = 50
+FLIGHT_SW_VERSION = (0, 1, 0)
+FIRMWARE_VERSION_TYPE_DEV = 0
+CAPABILITIES = (
+    mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+)
+_POLL_S = 0.005  # longest select(): telemetry (50 Hz streams) is then at most 5 ms late
+# Messages of the lockstep exchange: never forwarded to a GCS (ARCHITECTURE.md routing).
+_HIL_MESSAGES = frozenset({"HIL_SENSOR", "HIL_STATE_QUATERNION", "ODOMETRY", "HIL_GPS"})
+_MISSION_MESSAGES = frozenset(
+    {
+        "MISSION_COUNT",
+        "MISSION_ITEM_INT",
+        "MISSION_ITEM",
+        "MISSION_REQUEST_LIST",
+        "MISSION_REQUEST_INT",
+        "MISSION_REQUEST",
+        "MISSION_ACK",
+        "MISSION_CLEAR_ALL",
+        "MISSION_SET_CURRENT",
+    }
+)
+
+
+@dataclass(slots=True)
+class FcuCounters:
+    steps: int = 0
+    stalls: int = 0  # sensor frames the simulator re-sent: our answer did not reach it in time
+    sim_losses: int = 0
+    gcs_failsafes: int = 0
+    commands: int = 0
+    forwarded: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class FcuLinks:
+    hil: UdpLink
+    gcs: UdpLink
+    api: UdpLink
+
+    def ground(self) -> tuple[UdpLink, UdpLink]:
+        return (self.gcs, self.api)
+
+    def all(self) -> tuple[UdpLink, UdpLink, UdpLink]:
+        return (self.hil, self.gcs, self.api)
+
+
+class FcuNode:
+    """One flight-control unit: wires the cores to three MAVLink links."""
+
+    def __init__(
+        self,
+        links: FcuLinks,
+        *,
+        system_id: int,
+        rate_hz: float,
+        fcu_params: FcuParams,
+        ltp: LocalTangentPlane,
+    ) -> None:
+        self.links = links
+        self.system_id = system_id
+        self.ltp = ltp
+        self.dt_s = 1.0 / rate_hz
+        self.params = ParameterServer(
+            [fcu_params, VehicleParams(), FlatGains(), NavParams()], guard=self._param_guard
+        )
+        self.missions = MissionServer()
+        self.navigator = Navigator(NavParams(), ltp)
+        self.streams = StreamScheduler()
+        self.commander = Commander(
+            self.navigator, self.missions, self.streams, ltp, self._arm_check
+        )
+        self.loop = ControlLoop(
+            VehicleParams(), FlatGains(), controller_name(fcu_params), self.dt_s
+        )
+        self.router = Router()
+        self.counters = FcuCounters()
+        self.gcs_watch = LinkWatch(fcu_params.gcs_timeout_s)
+        self.sim_watch = LinkWatch(fcu_params.sim_timeout_s)
+        self.nav: VehicleState | None = None
+        self.truth_fields: dict[str, float] | None = None
+        self.nav_out: NavigatorOutput | None = None
+        self.last_output = LoopOutput(IDLE, None, False)
+        self.time_usec = 0
+        self._epoch_usec: int | None = None
+        self._stepped_usec: int | None = None
+        self._pending_usec: int | None = None
+        self._last_answer: bytes | None = None
+        self._next_heartbeat_s = 0.0
+        self._next_mission_current_s = 0.0
+        self._last_mission_current: tuple[int, int, int] | None = None
+        self._statustext_id = 0
+
+    # ---- state the cores ask for ------------------------------------------------------------
+
+    @property
+    def fcu_params(self) -> FcuParams:
+        return self.params.table(FcuParams)
+
+    @property
+    def t_s(self) -> float:
+        """The flight clock: simulated seconds since the first arming, 0 before."""
+        if self._epoch_usec is None:
+            return 0.0
+        return (self.time_usec - self._epoch_usec) * 1e-6
+
+    def _arm_check(self) -> ArmCheck:
+        now = time.perf_counter()
+        fresh = self.sim_watch.last_seen_s is not None and not self.sim_watch.lost
+        fresh = fresh and now - (self.sim_watch.last_seen_s or 0.0) < self.sim_watch.timeout_s
+        return ArmCheck(nav_ok=self.nav is not None and fresh, sim_ok=fresh)
+
+    def _param_guard(self, name: str, value: float) -> str | None:
+        del value
+        if name == "CTRL_TYPE" and self.commander.armed and not self.navigator.on_ground:
+            return "CTRL_TYPE can only change on the ground"
+        return None
+
+    def _apply_params(self) -> None:
+        """Hand the tables in force to the cores that use them."""
+        fcu_params = self.fcu_params
+        self.loop.vehicle = self.params.table(VehicleParams)
+        self.loop.gains = self.params.table(FlatGains)
+        self.loop.controller_name = controller_name(fcu_params)
+        self.navigator.params = self.params.table(NavParams)
+        self.gcs_watch.timeout_s = fcu_params.gcs_timeout_s
+        self.sim_watch.timeout_s = fcu_params.sim_timeout_s
+
+    # ---- sending ------------------------------------------------------------------------
+
+    def send_ground(self, msg: mavlink2.MAVLink_message) -> None:
+        frame = msg.pack(self.links.gcs.mav)
+        for link in self.links.ground():
+            link.send_bytes(frame)
+
+    def status(self, severity: int, text: str) -> None:
+        """STATUSTEXT to the ground links; longer texts go in 50-character chunks (§2.9)."""
+        raw = text.encode("utf-8")[: STATUSTEXT_CHARS * 4]
+        if len(raw) <= STATUSTEXT_CHARS:
+            self.send_ground(mavlink2.MAVLink_statustext_message(severity, raw, 0, 0))
+            return
+        self._statustext_id = self._statustext_id % 65535 + 1
+        for seq, start in enumerate(range(0, len(raw), STATUSTEXT_CHARS)):
+            chunk = raw[start : start + STATUSTEXT_CHARS]
+            self.send_ground(
+                mavlink2.MAVLink_statustext_message(severity, chunk, self._statustext_id, seq)
+            )
+
+    def _heartbeat(self) -> mavlink2.MAVLink_heartbeat_message:
+        mode = self.navigator.mode
+        if self.sim_watch.lost:
+            state = mavlink2.MAV_STATE_CRITICAL
+        elif self.commander.armed:
+            state = mavlink2.MAV_STATE_ACTIVE
+        else:
+            state = mavlink2.MAV_STATE_STANDBY
+        return mavlink2.MAVLink_heartbeat_message(
+            mavlink2.MAV_TYPE_COAXIAL,
+            mavlink2.MAV_AUTOPILOT_GENERIC,
+            base_mode(self.commander.armed),
+            encode(mode),
+            state,
+            3,
+        )
+
+    def _autopilot_version(self) -> mavlink2.MAVLink_autopilot_version_message:
+        major, minor, patch = FLIGHT_SW_VERSION
+        version = (major << 24) | (minor << 16) | (patch << 8) | FIRMWARE_VERSION_TYPE_DEV
+        return mavlink2.MAVLink_autopilot_version_message(
+            CAPABILITIES,
+            version,
+            0,
+            0,
+            0,
+            [0] * 8,
+            [0] * 8,
+            [0] * 8,
+            0,
+            0,
+            self.system_id,
+            [0] * 18,
+        )
+
+    def snapshot(self) -> TelemetrySnapshot:
+        nav_out = self.nav_out
+        nav = self.nav or VehicleState.hover((0.0, 0.0, 0.0))
+        control = self.last_output.control
+        return TelemetrySnapshot(
+            time_usec=self.time_usec,
+            nav=nav,
+            reference=nav_out.reference if nav_out else None,
+            ltp=self.ltp,
+            armed=self.commander.armed,
+            mode=self.navigator.mode,
+            landed_state=nav_out.landed_state if nav_out else mavlink2.MAV_LANDED_STATE_ON_GROUND,
+            actuators=self.last_output.commands,
+            disturbance_acc_enu_mps2=control.disturbance_acc_enu_mps2 if control else None,
+            nav_ok=self._arm_check().nav_ok,
+            sim_link_ok=not self.sim_watch.lost and self.sim_watch.last_seen_s is not None,
+            imu_ok=self.sim_watch.last_seen_s is not None,
+            arming_checks_ok=True,
+            stalls=self.counters.stalls,
+            system_status=self._heartbeat().system_status,
+        )
+
+    def _send_message_by_id(self, link: UdpLink, message_id: int, param: float) -> None:
+        if message_id == cmd.AUTOPILOT_VERSION_ID:
+            link.send(self._autopilot_version())
+        elif message_id == cmd.HEARTBEAT_ID:
+            link.send(self._heartbeat())
+        elif message_id == cmd.MESSAGE_INTERVAL_ID:
+            wanted = int(param) if math.isfinite(param) else 0
+            link.send(
+                mavlink2.MAVLink_message_interval_message(wanted, self.streams.interval_us(wanted))
+            )
+        else:
+            name, fields = build(message_id, self.snapshot())
+            link.send(getattr(mavlink2, f"MAVLink_{name.lower()}_message")(**fields))
+
+    # ---- the loop -----------------------------------------------------------------------
+
+    def run(self, stop: Callable[[], bool]) -> FcuCounters:
+        """Serve until ``stop()`` is true (checked at least every 50 ms)."""
+        links = self.links.all()
+        while not stop():
+            now = time.perf_counter()
+            ready, _, _ = select.select(links, [], [], self._wait_s(now))
+            for link in ready:
+                for msg in link.receive():
+                    self.dispatch(link, msg)
+            if self._pending_usec is not None:
+                self._control_step(self._pending_usec)
+                self._pending_usec = None
+            self.housekeeping(time.perf_counter())
+        return self.counters
+
+    def _wait_s(self, now: float) -> float:
+        due = min(self._next_heartbeat_s, self._next_mission_current_s)
+        return max(0.0, min(due - now, _POLL_S))
+
+    def dispatch(self, link: UdpLink, msg: mavlink2.MAVLink_message) -> None:
+        kind = msg.get_type()
+        if link is self.links.hil:
+            self._from_sim(kind, msg)
+            return
+        self.router.learn(msg, link)
+        now = time.perf_counter()
+        gcs_heartbeat = kind == "HEARTBEAT" and msg.type == mavlink2.MAV_TYPE_GCS
+        if gcs_heartbeat and self.gcs_watch.seen(now):
+            self.status(mavlink2.MAV_SEVERITY_INFO, "GCS link regained")
+        self._forward(link, msg)
+        target_system, target_component = message_target(msg)
+        if target_system not in (0, self.system_id) or target_component not in (
+            0,
+            AUTOPILOT_COMPONENT_ID,
+        ):
+            return
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            self._command(link, kind, msg)
+        elif kind in _MISSION_MESSAGES:
+            self._mission(link, kind, msg, now)
+        elif kind in PARAM_MESSAGES and addressed_to(msg, self.system_id, AUTOPILOT_COMPONENT_ID):
+            self._param(link, msg)
+
+    def _forward(self, came_from: UdpLink, msg: mavlink2.MAVLink_message) -> None:
+        targets = self.router.forward_targets(msg, came_from, self.links.all())
+        if not targets:
+            return
+        target_system, target_component = message_target(msg)
+        ours = target_system == self.system_id and target_component == AUTOPILOT_COMPONENT_ID
+        if ours:
+            return
+        frame = msg.get_msgbuf()
+        for link in targets:
+            if link is self.links.hil and target_system == 0:
+                continue  # GCS broadcasts (heartbeats ...) stay off the lockstep link
+            link.send_bytes(frame)
+            self.counters.forwarded += 1
+
+    def _from_sim(self, kind: str, msg: mavlink2.MAVLink_message) -> None:
+        if kind == "ODOMETRY":
+            self.nav = hil_codec.odometry_to_state(msg)
+        elif kind == "HIL_SENSOR":
+            now = time.perf_counter()
+            if self.sim_watch.seen(now):
+                self.status(mavlink2.MAV_SEVERITY_NOTICE, "simulator data regained")
+            if msg.time_usec == self._stepped_usec:
+                # the simulator re-sent a step: our answer was lost or late; answer again
+                self.counters.stalls += 1
+                if self._last_answer is not None:
+                    self.links.hil.send_bytes(self._last_answer)
+            else:
+                self._pending_usec = msg.time_usec
+        elif kind == "HIL_STATE_QUATERNION":
+            self.truth_fields = None  # ground truth is for the log (not used for control)
+        else:
+            self.router.learn(msg, self.links.hil)
+            self._forward(self.links.hil, msg)
+
+    def _control_step(self, time_usec: int) -> None:
+        self.time_usec = time_usec
+        t_s = self.t_s
+        nav = self.nav
+        armed = self.commander.armed
+        if nav is None:
+            out = LoopOutput(IDLE, None, False)
+        else:
+            nav_out = self.navigator.update(t_s, nav, armed=armed)
+            self.nav_out = nav_out
+            out = self.loop.step(t_s, nav, nav_out.reference, armed)
+            self._navigator_events(nav_out)
+        self.last_output = out
+        answer = mavlink2.MAVLink_hil_actuator_controls_message(
+            **hil_codec.actuator_controls_fields(out.commands, time_usec, self.commander.armed)
+        ).pack(self.links.hil.mav)
+        self._last_answer = answer
+        self._stepped_usec = time_usec
+        self.links.hil.send_bytes(answer)
+        self.counters.steps += 1
+
+    def _navigator_events(self, nav_out: NavigatorOutput) -> None:
+        for event in nav_out.events:
+            if isinstance(event, ItemReached):
+                self.send_ground(mavlink2.MAVLink_mission_item_reached_message(event.seq))
+            elif isinstance(event, CurrentChanged):
+                self.missions.current_seq = event.seq
+                self._send_mission_current()
+            elif isinstance(event, StatusText):
+                self.status(event.severity, event.text)
+        if nav_out.request_disarm and self.commander.armed:
+            self.commander.disarm()
+            self.status(mavlink2.MAV_SEVERITY_INFO, "landed: disarmed")
+
+    # ---- services -----------------------------------------------------------------------
+
+    def _command(self, link: UdpLink, kind: str, msg: mavlink2.MAVLink_message) -> None:
+        self.counters.commands += 1
+        if kind == "COMMAND_INT":
+            params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z)
+            request = CommandRequest(msg.command, tuple(map(float, params)), msg.frame)
+        else:
+            params = (
+                msg.param1,
+                msg.param2,
+                msg.param3,
+                msg.param4,
+                msg.param5,
+                msg.param6,
+                msg.param7,
+            )
+            request = CommandRequest(msg.command, tuple(map(float, params)))
+        nav = self.nav or VehicleState.hover((0.0, 0.0, 0.0))
+        outcome = self.commander.handle(self.t_s, nav, request)
+        if self.commander.armed and self._epoch_usec is None:
+            self._epoch_usec = self.time_usec
+        link.send(
+            mavlink2.MAVLink_command_ack_message(
+                msg.command,
+                outcome.result,
+                0,
+                0,
+                msg.get_srcSystem(),
+                msg.get_srcComponent(),
+            )
+        )
+        if outcome.text:
+            severity = (
+                mavlink2.MAV_SEVERITY_INFO
+                if outcome.result == cmd.ACCEPTED
+                else mavlink2.MAV_SEVERITY_WARNING
+            )
+            self.status(severity, outcome.text)
+        for wanted in outcome.send:
+            self._send_message_by_id(link, wanted.message_id, wanted.param)
+
+    def _mission(self, link: UdpLink, kind: str, msg: mavlink2.MAVLink_message, now: float) -> None:
+        partner = Partner(msg.get_srcSystem(), msg.get_srcComponent())
+        mission_type = getattr(msg, "mission_type", mavlink2.MAV_MISSION_TYPE_MISSION)
+        before = self.missions.mission
+        server = self.missions
+        if kind == "MISSION_COUNT":
+            out = server.on_count(now, partner, msg.count, mission_type)
+        elif kind == "MISSION_ITEM_INT":
+            out = server.on_item_int(now, partner, MissionItem.from_fields(**msg.to_dict()))
+        elif kind == "MISSION_ITEM":
+            # the float form is deprecated (§2.6): refuse it so the client switches to INT
+            out = (SendAck(partner, mavlink2.MAV_MISSION_UNSUPPORTED, mission_type),)
+        elif kind == "MISSION_REQUEST_LIST":
+            out = server.on_request_list(now, partner, mission_type)
+        elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            out = server.on_request_int(now, partner, msg.seq, mission_type)
+        elif kind == "MISSION_ACK":
+            out = server.on_ack(now, partner, msg.type, mission_type)
+        elif kind == "MISSION_CLEAR_ALL":
+            out = server.on_clear_all(now, partner, mission_type)
+        else:  # MISSION_SET_CURRENT
+            refusal = self.navigator.set_mission_current(msg.seq)
+            out = server.on_set_current(now, partner, msg.seq)
+            if refusal is not None:
+                self.status(mavlink2.MAV_SEVERITY_WARNING, refusal)
+        if server.mission is not before:
+            nav = self.nav or VehicleState.hover((0.0, 0.0, 0.0))
+            self.navigator.set_mission(server.mission, server.current_seq, self.t_s, nav)
+        self._send_mission(out, link)
+
+    def _send_mission(self, out: Iterable[object], link: UdpLink | None) -> None:
+        for item in out:
+            if isinstance(item, SendStatusText):
+                self.status(mavlink2.MAV_SEVERITY_WARNING, item.text)
+                continue
+            if isinstance(item, SendCurrent):
+                self._send_mission_current()
+                continue
+            target = item.target  # type: ignore[attr-defined]
+            dest = link or self.router.link_of(target.system_id, target.component_id)
+            if dest is None:
+                continue
+            if isinstance(item, SendRequestInt):
+                message = mavlink2.MAVLink_mission_request_int_message(
+                    target.system_id, target.component_id, item.seq, item.mission_type
+                )
+            elif isinstance(item, SendAck):
+                message = mavlink2.MAVLink_mission_ack_message(
+                    target.system_id, target.component_id, item.result, item.mission_type
+                )
+            elif isinstance(item, SendCount):
+                message = mavlink2.MAVLink_mission_count_message(
+                    target.system_id, target.component_id, item.count, item.mission_type
+                )
+            elif isinstance(item, SendItem):
+                fields = item.item.to_fields()
+                message = mavlink2.MAVLink_mission_item_int_message(
+                    target_system=target.system_id, target_component=target.component_id, **fields
+                )
+            else:
+                continue
+            dest.send(message)
+
+    def _send_mission_current(self) -> None:
+        nav_out = self.nav_out
+        total = len(self.missions.mission)
+        state = nav_out.mission_state if nav_out else mavlink2.MISSION_STATE_NO_MISSION
+        if total == 0:
+            state = mavlink2.MISSION_STATE_NO_MISSION
+        in_mission = 1 if self.navigator.mode is FlightMode.MISSION else 0
+        seq = self.missions.current_seq
+        self._last_mission_current = (seq, total, state)
+        self.send_ground(mavlink2.MAVLink_mission_current_message(seq, total, state, in_mission))
+
+    def _param(self, link: UdpLink, msg: mavlink2.MAVLink_message) -> None:
+        reply = handle_param_message(self.params, msg)
+        # PARAM_VALUE after a set goes to every ground station, others to the asker (§2.7)
+        for out in reply.messages:
+            if msg.get_type() == "PARAM_SET":
+                self.send_ground(out)
+            else:
+                link.send(out)
+        if reply.refusal is not None:
+            self.status(mavlink2.MAV_SEVERITY_WARNING, reply.refusal)
+        if reply.changed is not None:
+            self._apply_params()
+
+    # ---- wall-clock duties --------------------------------------------------------------
+
+    def housekeeping(self, now: float) -> None:
+        if now >= self._next_heartbeat_s:
+            self._next_heartbeat_s = now + HEARTBEAT_PERIOD_S
+            heartbeat = self._heartbeat()
+            self.send_ground(heartbeat)
+            if self.sim_watch.last_seen_s is None or self.sim_watch.lost:
+                self.links.hil.send(heartbeat)  # the simulator starts on our first datagram
+        due = self.streams.due(now)
+        if due:
+            snap = self.snapshot()
+            for message_id in due:
+                name, fields = build(message_id, snap)
+                self.send_ground(getattr(mavlink2, f"MAVLink_{name.lower()}_message")(**fields))
+        if now >= self._next_mission_current_s:
+            self._next_mission_current_s = now + MISSION_CURRENT_PERIOD_S
+            self._send_mission_current()
+        elif self.nav_out is not None:
+            current = (self.missions.current_seq, len(self.missions.mission))
+            last = self._last_mission_current
+            if last is None or current != last[:2] or self.nav_out.mission_state != last[2]:
+                self._send_mission_current()
+        self._send_mission(self.missions.tick(now), None)
+        self._failsafes(now)
+
+    def _failsafes(self, now: float) -> None:
+        if self.sim_watch.check(now):
+            self.counters.sim_losses += 1
+            self.status(
+                mavlink2.MAV_SEVERITY_CRITICAL,
+                f"simulator data lost for {self.sim_watch.timeout_s:g} s",
+            )
+        if self.sim_watch.lost and self.commander.armed and self.navigator.on_ground:
+            self.commander.disarm()
+            self.status(mavlink2.MAV_SEVERITY_CRITICAL, "no simulator data: disarmed on ground")
+        if self.gcs_watch.check(now):
+            self._gcs_lost()
+
+    def _gcs_lost(self) -> None:
+        action = int(self.fcu_params.gcs_action)
+        silence = self.gcs_watch.timeout_s
+        if not self.commander.armed or self.navigator.on_ground or self.nav is None:
+            self.status(mavlink2.MAV_SEVERITY_WARNING, f"GCS link lost ({silence:g} s)")
+            return
+        mode = {
+            GCS_ACTION_HOLD: FlightMode.HOLD,
+            GCS_ACTION_RTL: FlightMode.RTL,
+            GCS_ACTION_LAND: FlightMode.LAND,
+        }.get(action)
+        if mode is None:
+            self.status(mavlink2.MAV_SEVERITY_CRITICAL, f"GCS link lost ({silence:g} s): no action")
+            return
+        self.counters.gcs_failsafes += 1
+        refusal = self.navigator.request_mode(self.t_s, self.nav, mode, armed=True)
+        self.status(
+            mavlink2.MAV_SEVERITY_CRITICAL,
+            f"failsafe: GCS link lost {silence:g} s, {mode.px4_name}"
+            + (f" refused: {refusal}" if refusal else ""),
+        )
+
+
+def home_degE7(ltp: LocalTangentPlane) -> tuple[int, int]:
+    return (to_degE7(ltp.home.lat_deg, kind="lat"), to_degE7(ltp.home.lon_deg, kind="lon"))

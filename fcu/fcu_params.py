@@ -1,0 +1,70 @@
+"""The FCU's own parameter table: controller choice and failsafes.
+
+The other FCU tables are the nominal vehicle model (:class:`sim_bridge.vehicle.VehicleParams`),
+the flat controllers' gains (:class:`fcu.flat_gains.FlatGains`) and the navigator's limits
+(:class:`fcu.nav_params.NavParams`); the parameter server serves all of them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fcu.controllers import CONTROLLERS
+from sim_bridge.params import param
+
+# FS_GCS_ACTION values, numbered as PX4's NAV_DLL_ACT (mavlink-protocol.md §6.2).
+GCS_ACTION_NONE = 0
+GCS_ACTION_HOLD = 1
+GCS_ACTION_RTL = 2
+GCS_ACTION_LAND = 3
+
+
+@dataclass(frozen=True, slots=True)
+class FcuParams:
+    """Controller selection and failsafe settings."""
+
+    controller_type: int = param(
+        0,
+        name="CTRL_TYPE",
+        minimum=0,
+        maximum=len(CONTROLLERS) - 1,
+        unit="enum",
+        description="controller: 0 FESO, 1 LADRC, 2 PID (PX4 defaults), 3 PID re-tuned;"
+        " changes only on the ground",
+        integer=True,
+    )
+    gcs_timeout_s: float = param(
+        5.0,
+        name="FS_GCS_TIMEOUT",
+        minimum=2.0,
+        maximum=120.0,
+        unit="s",
+        description="GCS heartbeat loss (wall clock) before FS_GCS_ACTION (ArduPilot default 5 s)",
+    )
+    gcs_action: int = param(
+        GCS_ACTION_RTL,
+        name="FS_GCS_ACTION",
+        minimum=0,
+        maximum=3,
+        unit="enum",
+        description="action on GCS loss when airborne: 0 none, 1 hold, 2 RTL, 3 land",
+        integer=True,
+    )
+    sim_timeout_s: float = param(
+        1.0,
+        name="FS_SIM_TIMEOUT",
+        minimum=0.1,
+        maximum=30.0,
+        unit="s",
+        description="wall time without simulator data before it is reported lost (PX4 polls 1 s)",
+    )
+
+
+def controller_name(params: FcuParams) -> str:
+    """The registry name of the controller CTRL_TYPE selects."""
+    return CONTROLLERS[int(params.controller_type)]
+
+
+def controller_type(name: str) -> int:
+    """CTRL_TYPE for the controller registered as ``name``."""
+    return CONTROLLERS.index(name)

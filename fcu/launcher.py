@@ -1,0 +1,142 @@
+"""``mars-sitl run``: start the simulator and the FCU as two processes and stop them together.
+
+The simulator starts first (it owns time and waits for the FCU), then the FCU. Each child
+prints ``ready`` once its ports are bound; a child that exits before that has printed one
+sentence on stderr (a taken port, bad input), which becomes our error. Once both are ready we
+print the ports and ``ready``, then wait for Ctrl-C, SIGTERM, the end of ``--duration``
+(simulated seconds: the simulator stops itself after that many steps) or a child's death.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+START_TIMEOUT_S = 20.0  # a child that is not bound by then is broken (imports take ~1 s)
+STOP_TIMEOUT_S = 5.0  # SIGTERM grace before SIGKILL
+_POLL_S = 0.05
+
+
+class LaunchError(Exception):
+    """Starting or running SITL failed; the message is one sentence."""
+
+
+@dataclass(slots=True)
+class Child:
+    """A child process and the lines it printed."""
+
+    name: str
+    process: subprocess.Popen[str]
+    lines: list[str] = field(default_factory=list)
+    errors: list[str] = field(default_factory=list)
+    ready: threading.Event = field(default_factory=threading.Event)
+    echo: bool = False
+
+    def pump(self) -> None:
+        assert self.process.stdout is not None
+        for line in self.process.stdout:
+            line = line.rstrip("\n")
+            if line == "ready":
+                self.ready.set()
+                continue
+            self.lines.append(line)
+            if self.echo:
+                print(line, flush=True)
+
+    def pump_errors(self) -> None:
+        assert self.process.stderr is not None
+        for line in self.process.stderr:
+            self.errors.append(line.rstrip("\n"))
+            if self.echo:
+                print(line.rstrip("\n"), file=sys.stderr, flush=True)
+
+    def error_sentence(self) -> str:
+        """The child's last stderr line (its one sentence), or its exit code."""
+        for line in reversed(self.errors):
+            if line.strip():
+                return line.strip()
+        return f"{self.name} exited with code {self.process.returncode}"
+
+
+def start_child(name: str, module: str, args: Sequence[str]) -> Child:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    process = subprocess.Popen(
+        [sys.executable, "-m", module, *args],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    child = Child(name, process)
+    threading.Thread(target=child.pump, daemon=True).start()
+    threading.Thread(target=child.pump_errors, daemon=True).start()
+    return child
+
+
+def wait_ready(child: Child, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not child.ready.wait(_POLL_S):
+        if child.process.poll() is not None:
+            time.sleep(0.1)  # let the stderr pump catch the last sentence
+            raise LaunchError(child.error_sentence())
+        if time.monotonic() > deadline:
+            raise LaunchError(f"the {child.name} was not ready within {timeout_s:g} s")
+
+
+def stop_child(child: Child) -> int | None:
+    process = child.process
+    if process.poll() is None:
+        process.send_signal(signal.SIGTERM)
+        try:
+            process.wait(STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(STOP_TIMEOUT_S)
+    return process.returncode
+
+
+def run_sitl(sim_args: Sequence[str], fcu_args: Sequence[str], banner: str) -> int:
+    """Run both children until a stop condition; returns the exit code for ``mars-sitl``."""
+    stop_requested = False
+
+    def request_stop(signum: int, frame: object) -> None:
+        del signum, frame
+        nonlocal stop_requested
+        stop_requested = True
+
+    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    children: list[Child] = []
+    try:
+        sim = start_child("simulator", "sim_bridge", sim_args)
+        children.append(sim)
+        wait_ready(sim, START_TIMEOUT_S)
+        fcu = start_child("FCU", "fcu", fcu_args)
+        children.append(fcu)
+        wait_ready(fcu, START_TIMEOUT_S)
+        for child in children:
+            for line in child.lines:
+                print(line, flush=True)
+            child.echo = True
+        print(banner, flush=True)
+        print("ready", flush=True)
+        while not stop_requested:
+            if sim.process.poll() is not None:
+                if sim.process.returncode == 0:
+                    return 0  # --duration reached: the simulator finished its steps
+                raise LaunchError(f"the simulator died: {sim.error_sentence()}")
+            if fcu.process.poll() is not None:
+                raise LaunchError(f"the FCU died: {fcu.error_sentence()}")
+            time.sleep(_POLL_S)
+        return 0
+    finally:
+        for child in reversed(children):
+            stop_child(child)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)

@@ -1,0 +1,133 @@
+"""The simulator process: wiring of the plant, gusts, sensors and the HIL server.
+
+``python -m sim_bridge`` (started by ``mars-sitl run``) binds UDP 127.0.0.1:4560+i, prints
+``ready`` when the FCU can connect, runs the lockstep loop until SIGINT/SIGTERM, and prints its
+counters on exit. Bad input or a taken port: one sentence on stderr, exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from sim_bridge.geodesy import LocalTangentPlane
+from sim_bridge.gust_profile import GustProfileError, resolve_gust_profile
+from sim_bridge.hil_server import SIM_COMPONENT_ID, HilServer
+from sim_bridge.mavlink_link import LOOPBACK, PortInUseError, UdpLink, bind_udp
+from sim_bridge.param_server import ParameterServer
+from sim_bridge.ports import HIL_BASE_PORT
+from sim_bridge.sim_core import SimCore
+from sim_bridge.sim_params import SimParams
+from sim_bridge.vehicle import VehicleParams
+
+EXIT_BAD_INPUT = 2
+
+
+def parse_speed(text: str) -> float | None:
+    """``max`` -> None (as fast as possible); else a positive finite factor."""
+    if text.strip().lower() == "max":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"speed must be a number or 'max', got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"speed must be positive and finite, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m sim_bridge", description=__doc__.split("\n")[0])
+    p.add_argument("--instance", type=int, default=0)
+    p.add_argument("--sysid", type=int, default=None, help="system id (default 1+instance)")
+    p.add_argument("--speed", type=parse_speed, default=1.0, help="1, k or max")
+    p.add_argument("--rate", type=float, default=400.0, help="step rate in Hz")
+    p.add_argument("--gusts", default="calm")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--bind", default=LOOPBACK, help="address to bind (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=None, help="HIL port (default 4560+instance)")
+    p.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
+    p.add_argument(
+        "--truth-csv", type=Path, default=None, help="write the ground truth of every step here"
+    )
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    stop_requested = False
+
+    def request_stop(signum: int, frame: object) -> None:
+        del signum, frame
+        nonlocal stop_requested
+        stop_requested = True
+
+    signal.signal(signal.SIGTERM, request_stop)
+    signal.signal(signal.SIGINT, request_stop)
+    try:
+        if not (math.isfinite(args.rate) and 10.0 <= args.rate <= 2000.0):
+            raise ValueError(f"rate must be between 10 and 2000 Hz, got {args.rate:g}")
+        if args.seed < 0:
+            raise ValueError(f"the seed must be >= 0, got {args.seed}")
+        profile = resolve_gust_profile(args.gusts)
+        port = args.port if args.port is not None else HIL_BASE_PORT + args.instance
+        sock = bind_udp(args.bind, port, "simulator HIL")
+    except (GustProfileError, PortInUseError, ValueError) as exc:
+        print(f"sim_bridge: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    system_id = args.sysid if args.sysid is not None else 1 + args.instance
+    sim_params = SimParams()
+    params = ParameterServer([sim_params])
+    ltp = LocalTangentPlane()
+    core = SimCore(
+        VehicleParams(), sim_params, profile, args.rate, np.random.default_rng(args.seed)
+    )
+    link = UdpLink(
+        "hil", sock, remote=None, source_system=system_id, source_component=SIM_COMPONENT_ID
+    )
+    server = HilServer(core, link, params, ltp, speed=args.speed, system_id=system_id)
+    if args.truth_csv is not None:
+        server.truth_rows = []
+    print(f"sim_bridge: HIL on udp {args.bind}:{link.local_port}", flush=True)
+    print("ready", flush=True)
+    counters = server.run(lambda: stop_requested, max_steps=args.max_steps)
+    print(
+        f"sim_bridge: {counters.steps} steps ({core.step * core.dt_s:.2f} s simulated),"
+        f" {counters.stalls} stalls, {counters.stale_answers} stale answers,"
+        f" {server.real_time_factor():.3f}x real time",
+        flush=True,
+    )
+    flight = server.flight_real_time_factor()
+    if flight is not None:
+        print(
+            f"sim_bridge: in flight {flight[0]:.2f} s simulated at {flight[1]:.3f}x real time",
+            flush=True,
+        )
+    link.close()
+    if server.truth_rows is not None:
+        try:
+            write_truth_csv(args.truth_csv, server.truth_rows)
+        except OSError as exc:
+            print(f"sim_bridge: cannot write {args.truth_csv}: {exc.strerror}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    return 0
+
+
+TRUTH_COLUMNS = (
+    "step,time_usec,flight_time_s,x_m,y_m,z_m,vx_mps,vy_mps,vz_mps,"
+    "roll_rad,pitch_rad,yaw_rad,roll_rate_rad_s,pitch_rate_rad_s,yaw_rate_rad_s"
+)
+
+
+def write_truth_csv(path: Path, rows: list[tuple[float, ...]]) -> None:
+    """Ground truth (ENU/FLU) with full float precision (repr), one row per step."""
+    with path.open("w", encoding="ascii") as out:
+        out.write(TRUTH_COLUMNS + "\n")
+        for row in rows:
+            out.write(",".join(map(repr, row)) + "\n")

@@ -1,0 +1,244 @@
+"""The simulator process's MAVLink module: the HIL lockstep server on UDP 4560+i.
+
+Protocol (PX4's simulator MAVLink API, mavlink-protocol.md §1.1, over UDP with the roles of
+ARCHITECTURE.md): the simulator binds the port and waits for the FCU's first datagram. Then,
+every step, it sends ``ODOMETRY`` (the navigation solution), ``HIL_STATE_QUATERNION`` (ground
+truth) and ``HIL_SENSOR`` (the IMU, whose ``time_usec`` is the FCU clock) in one datagram, and
+waits for the ``HIL_ACTUATOR_CONTROLS`` of that same ``time_usec``. Only then does it integrate.
+
+An answer that does not come within ``SIM_STALL_MS`` of wall time is a *stall*: counted,
+reported to the FCU by ``STATUSTEXT``, and the step's sensor data is sent again; simulated time
+does not advance and no command is invented (ARCHITECTURE.md "Time"). The sensor frame of a
+re-sent step carries the same ``time_usec``, which is how the FCU counts stalls too.
+
+The simulator is component 25 of the vehicle's system: it heartbeats at 1 Hz (wall clock) and
+serves its own parameter table (``SIM_*``), reached by a GCS through the FCU's routing.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from sim_bridge import hil_codec
+from sim_bridge.actuators import ActuatorCommands
+from sim_bridge.geodesy import LocalTangentPlane
+from sim_bridge.mavlink_link import UdpLink
+from sim_bridge.param_server import ParameterServer
+from sim_bridge.param_service import PARAM_MESSAGES, addressed_to, handle_param_message
+from sim_bridge.sim_core import SimCore
+from sim_bridge.sim_params import SimParams
+
+SIM_COMPONENT_ID = 25  # ARCHITECTURE.md: the simulator is component 25 behind the HIL link
+HEARTBEAT_PERIOD_S = 1.0
+_POLL_S = 0.2  # longest select() while idle, so a stop request is seen within this time
+
+
+@dataclass(slots=True)
+class SimCounters:
+    """What the lockstep loop counts; reported at exit and in STATUSTEXT."""
+
+    steps: int = 0
+    stalls: int = 0  # waits for HIL_ACTUATOR_CONTROLS that ran into SIM_STALL_MS
+    stale_answers: int = 0  # HIL_ACTUATOR_CONTROLS for a step that is not the current one
+    late_steps: int = 0  # paced runs: steps that started after their wall-clock time
+
+
+class HilServer:
+    """Runs the lockstep loop of one simulated vehicle against one FCU."""
+
+    def __init__(
+        self,
+        core: SimCore,
+        link: UdpLink,
+        params: ParameterServer,
+        ltp: LocalTangentPlane,
+        *,
+        speed: float | None,
+        system_id: int,
+    ) -> None:
+        self.core = core
+        self.link = link
+        self.params = params
+        self.ltp = ltp
+        self.speed = speed  # None: as fast as the FCU answers
+        self.system_id = system_id
+        self.counters = SimCounters()
+        self._next_heartbeat_s = 0.0
+        self._wall0_s = 0.0
+        self._last_step_wall_s = 0.0
+        self._liftoff_wall_s: float | None = None
+        self.truth_rows: list[tuple[float, ...]] | None = None  # set to a list to record
+
+    def _record(self) -> None:
+        """One ground-truth row per integrated step: step, time, flight time, 12 states."""
+        if self.truth_rows is None:
+            return
+        obs = self.core.observe()
+        row = (obs.step, obs.time_usec, self.core.flight_time_s(obs.step), *obs.truth.to_vector())
+        self.truth_rows.append(row)
+
+    # ---- outgoing ---------------------------------------------------------------------------
+
+    def _sensor_frame(self) -> bytes:
+        obs = self.core.observe()
+        mav = self.link.mav
+        return b"".join(
+            (
+                mavlink2.MAVLink_odometry_message(
+                    **hil_codec.odometry_fields(obs.nav, obs.time_usec)
+                ).pack(mav),
+                mavlink2.MAVLink_hil_state_quaternion_message(
+                    **hil_codec.hil_state_fields(
+                        obs.truth,
+                        obs.acc_enu_mps2,
+                        self.ltp,
+                        obs.time_usec,
+                        gravity_mps2=self.core.vehicle.gravity_mps2,
+                        wind_enu_mps=obs.wind.vel_enu_mps,
+                        air_density_kgpm3=self.core.vehicle.air_density_kgpm3,
+                    )
+                ).pack(mav),
+                mavlink2.MAVLink_hil_sensor_message(**hil_codec.hil_sensor_fields(obs.imu)).pack(
+                    mav
+                ),
+            )
+        )
+
+    def _heartbeat_if_due(self, now_s: float) -> None:
+        if now_s < self._next_heartbeat_s:
+            return
+        self._next_heartbeat_s = now_s + HEARTBEAT_PERIOD_S
+        # autopilot INVALID: a GCS must not take the simulator for the vehicle (§2.1)
+        self.link.send(
+            mavlink2.MAVLink_heartbeat_message(
+                mavlink2.MAV_TYPE_GENERIC,
+                mavlink2.MAV_AUTOPILOT_INVALID,
+                0,
+                0,
+                mavlink2.MAV_STATE_ACTIVE,
+                3,
+            )
+        )
+
+    def status(self, severity: int, text: str) -> None:
+        self.link.send(mavlink2.MAVLink_statustext_message(severity, text[:50].encode()))
+
+    # ---- incoming ---------------------------------------------------------------------------
+
+    def _handle(self, msg: mavlink2.MAVLink_message) -> None:
+        """Services other than lockstep: parameters of the SIM_* table."""
+        if msg.get_type() not in PARAM_MESSAGES:
+            return
+        if not addressed_to(msg, self.system_id, SIM_COMPONENT_ID):
+            return
+        reply = handle_param_message(self.params, msg)
+        for out in reply.messages:
+            self.link.send(out)
+        if reply.refusal is not None:
+            self.status(mavlink2.MAV_SEVERITY_WARNING, f"sim: {reply.refusal}")
+        if reply.changed is not None:
+            self.core.set_params(self.params.table(SimParams))
+
+    # ---- the loop ---------------------------------------------------------------------------
+
+    def _stall_timeout_s(self) -> float:
+        return self.params.table(SimParams).stall_timeout_ms * 1e-3
+
+    def wait_for_fcu(self, stop: Callable[[], bool]) -> bool:
+        """Block until the FCU's first datagram arrives (True) or ``stop()`` (False)."""
+        while not stop():
+            ready, _, _ = select.select([self.link], [], [], _POLL_S)
+            if ready:
+                for msg in self.link.receive():
+                    self._handle(msg)
+                if self.link.peers:
+                    return True
+        return False
+
+    def run(self, stop: Callable[[], bool], max_steps: int | None = None) -> SimCounters:
+        """Step until ``stop()`` is true (checked at least every 0.2 s) or ``max_steps``."""
+        if not self.wait_for_fcu(stop):
+            return self.counters
+        self._wall0_s = time.perf_counter()
+        dt_s = self.core.dt_s
+        while not stop() and (max_steps is None or self.counters.steps < max_steps):
+            commands = self._exchange(stop)
+            if commands is None:
+                break
+            self._record()
+            self.core.advance(commands)
+            self.counters.steps += 1
+            self._last_step_wall_s = time.perf_counter()
+            if self._liftoff_wall_s is None and self.core.liftoff_step is not None:
+                self._liftoff_wall_s = self._last_step_wall_s
+            if self.speed is not None:
+                self._pace(self._wall0_s + self.core.step * dt_s / self.speed, stop)
+        return self.counters
+
+    def _exchange(self, stop: Callable[[], bool]) -> ActuatorCommands | None:
+        """Send this step's sensors and wait for its answer; re-send on a stall."""
+        frame = self._sensor_frame()
+        expected_usec = self.core.observe().time_usec
+        self.link.send_bytes(frame)
+        timeout_s = self._stall_timeout_s()
+        now = time.perf_counter()
+        deadline = now + timeout_s
+        while not stop():
+            self._heartbeat_if_due(now)
+            wait = max(0.0, min(deadline, self._next_heartbeat_s) - now)
+            ready, _, _ = select.select([self.link], [], [], min(wait, _POLL_S))
+            if ready:
+                for msg in self.link.receive():
+                    if msg.get_type() != "HIL_ACTUATOR_CONTROLS":
+                        self._handle(msg)
+                    elif msg.time_usec == expected_usec:
+                        return hil_codec.actuator_controls_to_commands(msg)
+                    else:
+                        self.counters.stale_answers += 1
+            now = time.perf_counter()
+            if now >= deadline:
+                self.counters.stalls += 1
+                self.status(
+                    mavlink2.MAV_SEVERITY_WARNING,
+                    f"sim stall {self.counters.stalls}: no answer, t={expected_usec * 1e-6:.3f}",
+                )
+                self.link.send_bytes(frame)
+                deadline = now + timeout_s
+        return None
+
+    def _pace(self, target_s: float, stop: Callable[[], bool]) -> None:
+        """Serve messages until the wall clock reaches ``target_s`` (speed-factor pacing)."""
+        now = time.perf_counter()
+        if now > target_s:
+            self.counters.late_steps += 1
+            return
+        while now < target_s and not stop():
+            self._heartbeat_if_due(now)
+            ready, _, _ = select.select([self.link], [], [], min(target_s - now, _POLL_S))
+            if ready:
+                for msg in self.link.receive():
+                    if msg.get_type() == "HIL_ACTUATOR_CONTROLS":
+                        self.counters.stale_answers += 1
+                    else:
+                        self._handle(msg)
+            now = time.perf_counter()
+
+    def real_time_factor(self) -> float:
+        """Simulated over wall time from the FCU's connection to the last step."""
+        wall = self._last_step_wall_s - self._wall0_s
+        return self.core.step * self.core.dt_s / wall if wall > 0 else math.nan
+
+    def flight_real_time_factor(self) -> tuple[float, float] | None:
+        """(simulated seconds, real-time factor) from lift-off to the last step, if flown."""
+        liftoff = self.core.liftoff_step
+        if liftoff is None or self._liftoff_wall_s is None:
+            return None
+        sim_s = (self.core.step - liftoff - 1) * self.core.dt_s
+        wall = self._last_step_wall_s - self._liftoff_wall_s
+        return (sim_s, sim_s / wall if wall > 0 else math.nan)

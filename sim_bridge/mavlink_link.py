@@ -1,0 +1,179 @@
+"""MAVLink 2 over UDP: the link and the router that both processes use.
+
+A :class:`UdpLink` is one UDP socket bound on loopback (or an address the user gives), with its
+own MAVLink 2 codec. It sends to a configured remote and also answers every peer that has sent
+to it, as PX4's SITL links do (mavlink-protocol.md §1.2). Received bytes that do not parse
+are counted, never raised: a malformed frame costs one counter increment, not the process.
+
+:class:`Router` implements MAVLink routing for a component with several links: it remembers
+on which link each (system, component) was seen and tells the caller where a targeted message
+must be forwarded (ARCHITECTURE.md "the FCU is the MAVLink router of the vehicle").
+"""
+
+from __future__ import annotations
+
+import errno
+import socket
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+LOOPBACK = "127.0.0.1"
+Address = tuple[str, int]
+_MAX_DATAGRAM = 65535
+_MAX_PEERS = 16  # a vehicle has a handful of ground stations; more is a scan or a bug
+
+
+class PortInUseError(OSError):
+    """The port to bind is taken; the message is one sentence naming it."""
+
+
+@dataclass(slots=True)
+class LinkCounters:
+    """What crossed a link, for telemetry and the log."""
+
+    rx_datagrams: int = 0
+    rx_messages: int = 0
+    rx_bad: int = 0  # frames that failed to parse (bad CRC, truncated, garbage)
+    tx_messages: int = 0
+    tx_errors: int = 0  # sends the OS refused (peer gone, buffer full)
+    peers_refused: int = 0  # senders beyond _MAX_PEERS, not answered
+
+
+def bind_udp(host: str, port: int, what: str) -> socket.socket:
+    """A non-blocking UDP socket bound to ``(host, port)``; :class:`PortInUseError` if taken."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        sock.close()
+        if exc.errno == errno.EADDRINUSE:
+            raise PortInUseError(f"{what} port {host}:{port} is already in use") from None
+        raise PortInUseError(f"cannot bind the {what} port {host}:{port}: {exc.strerror}") from None
+    sock.setblocking(False)
+    return sock
+
+
+class UdpLink:
+    """One MAVLink 2 endpoint on a UDP socket."""
+
+    def __init__(
+        self,
+        name: str,
+        sock: socket.socket,
+        *,
+        remote: Address | None,
+        source_system: int,
+        source_component: int,
+    ) -> None:
+        self.name = name
+        self.sock = sock
+        self.remote = remote
+        self.peers: list[Address] = []
+        self.mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        self.mav.robust_parsing = True
+        self.counters = LinkCounters()
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    @property
+    def local_port(self) -> int:
+        return self.sock.getsockname()[1]
+
+    def receive(self) -> list[mavlink2.MAVLink_message]:
+        """Every message waiting on the socket (non-blocking); bad frames are counted."""
+        messages: list[mavlink2.MAVLink_message] = []
+        counters = self.counters
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(_MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                return messages
+            except OSError:
+                # ICMP port-unreachable from an earlier send surfaces here on Linux
+                counters.tx_errors += 1
+                continue
+            counters.rx_datagrams += 1
+            self._remember(addr)
+            try:
+                parsed = self.mav.parse_buffer(data) or ()
+            except mavlink2.MAVError:
+                counters.rx_bad += 1
+                continue
+            for msg in parsed:
+                if msg.get_type() == "BAD_DATA":
+                    counters.rx_bad += 1
+                else:
+                    counters.rx_messages += 1
+                    messages.append(msg)
+
+    def _remember(self, addr: Address) -> None:
+        if addr == self.remote or addr in self.peers:
+            return
+        if len(self.peers) >= _MAX_PEERS:
+            self.counters.peers_refused += 1
+            return
+        self.peers.append(addr)
+
+    def destinations(self) -> Iterable[Address]:
+        if self.remote is not None:
+            yield self.remote
+        yield from self.peers
+
+    def send(self, msg: mavlink2.MAVLink_message) -> None:
+        """Pack ``msg`` with this link's ids and send it to the remote and every peer."""
+        self.send_bytes(msg.pack(self.mav))
+
+    def send_bytes(self, frame: bytes) -> None:
+        """Send an already packed frame (a routed message keeps its original header)."""
+        for addr in self.destinations():
+            try:
+                self.sock.sendto(frame, addr)
+                self.counters.tx_messages += 1
+            except OSError:
+                self.counters.tx_errors += 1
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def message_target(msg: mavlink2.MAVLink_message) -> tuple[int, int]:
+    """``(target_system, target_component)``; 0 stands for broadcast / absent."""
+    return (getattr(msg, "target_system", 0) or 0, getattr(msg, "target_component", 0) or 0)
+
+
+class Router:
+    """Where each (system, component) was last heard, and where a message must go."""
+
+    def __init__(self) -> None:
+        self._seen: dict[tuple[int, int], UdpLink] = {}
+        self.forwarded = 0
+
+    def learn(self, msg: mavlink2.MAVLink_message, link: UdpLink) -> None:
+        self._seen[(msg.get_srcSystem(), msg.get_srcComponent())] = link
+
+    def link_of(self, system: int, component: int) -> UdpLink | None:
+        return self._seen.get((system, component))
+
+    def forward_targets(
+        self, msg: mavlink2.MAVLink_message, came_from: UdpLink, links: Iterable[UdpLink]
+    ) -> list[UdpLink]:
+        """The other links ``msg`` must be forwarded to (MAVLink routing rules).
+
+        Targeted at a known component: the link it was seen on. Targeted at a whole system
+        (component 0): every link where a component of that system was seen. Broadcast: every
+        other link. Never back to the link it came from.
+        """
+        system, component = message_target(msg)
+        if system == 0:
+            return [link for link in links if link is not came_from]
+        if component != 0:
+            link = self._seen.get((system, component))
+            return [link] if link is not None and link is not came_from else []
+        found: list[UdpLink] = []
+        for (sys_id, _), link in self._seen.items():
+            if sys_id == system and link is not came_from and link not in found:
+                found.append(link)
+        return found

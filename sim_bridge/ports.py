@@ -1,0 +1,18 @@
+"""The UDP ports of one SITL vehicle (ARCHITECTURE.md, as PX4 SITL, mavlink-protocol.md §1.2).
+
+Instance ``i`` shifts every port by ``i`` (the API remote is capped at 14549 as in PX4).
+"""
+
+from __future__ import annotations
+
+HIL_BASE_PORT = 4560  # simulator binds 4560+i; the FCU sends to it
+GCS_BIND_BASE = 18570  # FCU GCS link binds 18570+i ...
+GCS_REMOTE_DEFAULT = 14550  # ... and sends to 14550
+API_BIND_BASE = 14580  # FCU API link binds 14580+i ...
+API_REMOTE_BASE = 14540  # ... and sends to 14540+i
+API_REMOTE_MAX = 14549
+
+
+def default_api_port(instance: int) -> int:
+    """Where the API link sends for ``instance``."""
+    return min(API_REMOTE_BASE + instance, API_REMOTE_MAX)

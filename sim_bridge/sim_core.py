@@ -1,0 +1,122 @@
+"""The simulator's step, without I/O: plant, ground, gusts, navigation error and IMU.
+
+The HIL server (:mod:`sim_bridge.hil_server`) calls :meth:`SimCore.observe` to get what it
+sends for the current step and :meth:`SimCore.advance` with the FCU's answer. Simulated time
+is ``step * dt``; ``time_usec`` of the observation is the FCU's clock (ARCHITECTURE.md "Time").
+All randomness comes from one seeded generator, split per source, so the same seed gives the
+same flight whatever the wall clock does.
+
+The environment (gust profile, navigation error) runs on the *flight clock*: it starts at the
+first step the FCU commands the rotors (lift-off), and stands at t = 0 before. So a profile's
+gust at t = 10 s hits 10 s into the flight however long the vehicle waited on the pad for its
+ground station, and two runs of the same mission with the same seed fly the same flight even
+though a GCS's commands arrive at wall-clock-dependent steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim_bridge.actuators import ActuatorCommands
+from sim_bridge.dynamics import CoaxialPlant
+from sim_bridge.gust_profile import GustProfile
+from sim_bridge.gusts import GustModel, WindSample
+from sim_bridge.imu import Imu, ImuSample
+from sim_bridge.navigation import NavigationError
+from sim_bridge.sim_params import SimParams
+from sim_bridge.state import Vec3, VehicleState
+from sim_bridge.vehicle import VehicleParams
+
+USEC_PER_S = 1_000_000
+GROUND_ALT_M = 0.0  # the landing site is flat and at home altitude (the ENU origin)
+
+
+@dataclass(frozen=True, slots=True)
+class Observation:
+    """What the simulator knows at the start of one step."""
+
+    step: int
+    time_usec: int
+    truth: VehicleState
+    nav: VehicleState
+    imu: ImuSample
+    acc_enu_mps2: Vec3
+    wind: WindSample
+
+
+class SimCore:
+    """One simulated vehicle on the ground at ``start_enu_m``, stepped at ``rate_hz``."""
+
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        sim: SimParams,
+        gust_profile: GustProfile,
+        rate_hz: float,
+        rng: np.random.Generator,
+        *,
+        start_enu_m: Vec3 = (0.0, 0.0, GROUND_ALT_M),
+        start_yaw_rad: float = 0.0,
+    ) -> None:
+        self.rate_hz = rate_hz
+        self.dt_s = 1.0 / rate_hz
+        self.vehicle = vehicle
+        rng_gusts, rng_nav, self._rng_imu = rng.spawn(3)
+        self.gusts = GustModel(gust_profile, self.dt_s, rng_gusts)
+        self.navigation = NavigationError(
+            sim.nav_sigma_m, sim.nav_bandwidth_rad_s, sim.nav_white_m, self.dt_s, rng_nav
+        )
+        self.imu = Imu(sim, self._rng_imu, gravity_mps2=vehicle.gravity_mps2)
+        self.plant = CoaxialPlant(
+            vehicle, VehicleState.hover(start_enu_m, start_yaw_rad), ground_alt_m=GROUND_ALT_M
+        )
+        self.step = 0
+        self.liftoff_step: int | None = None  # origin of the flight clock
+        self._observation: Observation | None = None
+
+    def set_params(self, sim: SimParams) -> None:
+        """New sensor settings (from PARAM_SET); the noise stream continues."""
+        self.imu = Imu(sim, self._rng_imu, gravity_mps2=self.vehicle.gravity_mps2)
+
+    def flight_time_s(self, step: int) -> float:
+        """The environment's clock at ``step``: 0 until lift-off, then seconds since."""
+        if self.liftoff_step is None:
+            return 0.0
+        return (step - self.liftoff_step) * self.dt_s
+
+    def time_usec(self, step: int) -> int:
+        """The stamp of ``step``: exact integer microseconds, no accumulated rounding."""
+        return round(step * USEC_PER_S / self.rate_hz)
+
+    def observe(self) -> Observation:
+        """The sensor data of the current step (computed once per step)."""
+        if self._observation is not None and self._observation.step == self.step:
+            return self._observation
+        t_s = self.flight_time_s(self.step)
+        time_usec = self.time_usec(self.step)
+        truth = self.plant.state
+        wind = self.gusts.wind_at(t_s, truth.pos_enu_m)
+        acc = self.plant.last_acc_enu_mps2  # of the step that led here (the IMU's last sample)
+        obs = Observation(
+            step=self.step,
+            time_usec=time_usec,
+            truth=truth,
+            nav=self.navigation.measure(t_s, truth),
+            imu=self.imu.measure(truth, acc, time_usec),
+            acc_enu_mps2=acc,
+            wind=wind,
+        )
+        self._observation = obs
+        return obs
+
+    def advance(self, commands: ActuatorCommands) -> None:
+        """Integrate one step with the FCU's ``commands`` (held over the step)."""
+        obs = self.observe()
+        if self.liftoff_step is None and (
+            commands.upper_rotor != 0.0 or commands.lower_rotor != 0.0
+        ):
+            self.liftoff_step = self.step
+        self.plant.step(commands, obs.wind.vel_enu_mps, self.dt_s)
+        self.step += 1

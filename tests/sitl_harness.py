@@ -1,0 +1,351 @@
+"""Live-SITL fixtures for the end-to-end tests: real processes, real UDP, pymavlink as the GCS.
+
+:class:`Sitl` starts ``mars-sitl run`` on free loopback ports; :class:`GroundStation` is a
+pymavlink ``udpin`` connection on the port the FCU's GCS link sends to, with waits named as
+verbs that fail with the measured value when their timeout expires. The ground station
+heartbeats (type GCS, 1 Hz wall clock) while it waits, as QGroundControl does, unless told to
+fall silent.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
+
+GCS_SYSTEM_ID = 255
+GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER, as QGroundControl (§2.10)
+START_TIMEOUT_S = 30.0  # two Python processes importing numpy/scipy on a loaded 2-core machine
+
+
+def free_udp_ports(count: int) -> list[int]:
+    """``count`` distinct UDP ports free on 127.0.0.1 right now (the OS picks them)."""
+    socks = []
+    try:
+        for _ in range(count):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.bind(("127.0.0.1", 0))
+            socks.append(s)
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+@dataclass
+class SitlPorts:
+    sim: int
+    gcs_bind: int
+    api_bind: int
+    gcs_remote: int
+    api_remote: int
+
+    @classmethod
+    def free(cls) -> SitlPorts:
+        return cls(*free_udp_ports(5))
+
+
+@dataclass
+class Sitl:
+    """A running ``mars-sitl run`` and everything it printed."""
+
+    process: subprocess.Popen[str]
+    ports: SitlPorts
+    sysid: int
+    lines: list[str] = field(default_factory=list)
+    errors: list[str] = field(default_factory=list)
+    ready: threading.Event = field(default_factory=threading.Event)
+
+    def _pump(self) -> None:
+        assert self.process.stdout is not None
+        for line in self.process.stdout:
+            self.lines.append(line.rstrip("\n"))
+            if line.strip() == "ready":
+                self.ready.set()
+
+    def _pump_errors(self) -> None:
+        assert self.process.stderr is not None
+        for line in self.process.stderr:
+            self.errors.append(line.rstrip("\n"))
+
+    def stop(self) -> int:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(15)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait(5)
+        return self.process.returncode
+
+
+def mars_sitl_command(*args: str) -> list[str]:
+    return [sys.executable, "-m", "fcu.cli", *args]
+
+
+def start_sitl(
+    *,
+    speed: str = "max",
+    sysid: int = 1,
+    seed: int = 0,
+    gusts: str = "calm",
+    extra: Sequence[str] = (),
+    ports: SitlPorts | None = None,
+) -> Sitl:
+    ports = ports or SitlPorts.free()
+    cmd = mars_sitl_command(
+        "run",
+        f"--speed={speed}",
+        f"--sysid={sysid}",
+        f"--seed={seed}",
+        f"--gusts={gusts}",
+        f"--sim-port={ports.sim}",
+        f"--gcs-bind-port={ports.gcs_bind}",
+        f"--api-bind-port={ports.api_bind}",
+        f"--gcs-port={ports.gcs_remote}",
+        f"--api-port={ports.api_remote}",
+        *extra,
+    )
+    process = subprocess.Popen(
+        cmd,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=Path(__file__).resolve().parents[1],
+    )
+    sitl = Sitl(process, ports, sysid)
+    threading.Thread(target=sitl._pump, daemon=True).start()
+    threading.Thread(target=sitl._pump_errors, daemon=True).start()
+    if not sitl.ready.wait(START_TIMEOUT_S):
+        sitl.stop()
+        raise AssertionError(
+            f"mars-sitl run was not ready within {START_TIMEOUT_S:g} s; "
+            f"stdout {sitl.lines[-5:]}, stderr {sitl.errors[-5:]}"
+        )
+    return sitl
+
+
+@contextlib.contextmanager
+def running_sitl(**kwargs: object) -> Iterator[Sitl]:
+    sitl = start_sitl(**kwargs)  # type: ignore[arg-type]
+    try:
+        yield sitl
+    finally:
+        sitl.stop()
+
+
+class GroundStation:
+    """A pymavlink ground station bound where the FCU's GCS link sends."""
+
+    def __init__(self, sitl: Sitl) -> None:
+        self.sitl = sitl
+        self.conn = mavutil.mavlink_connection(
+            f"udpin:127.0.0.1:{sitl.ports.gcs_remote}",
+            source_system=GCS_SYSTEM_ID,
+            source_component=GCS_COMPONENT_ID,
+            dialect="common",
+        )
+        self.target_system = sitl.sysid
+        self.target_component = 1
+        self.heartbeats = True
+        self._next_heartbeat_s = 0.0
+        self.latest: dict[str, mavlink2.MAVLink_message] = {}
+        self.statustexts: list[str] = []
+        self._chunk_id = 0
+        self.reached: list[tuple[int, tuple[float, float, float] | None]] = []
+
+    @property
+    def mav(self) -> mavlink2.MAVLink:
+        return self.conn.mav
+
+    def close(self) -> None:
+        self.conn.close()
+
+    # ---- receiving ----------------------------------------------------------------------
+
+    def _heartbeat_if_due(self) -> None:
+        now = time.monotonic()
+        if self.heartbeats and now >= self._next_heartbeat_s and self.conn.clients:
+            self._next_heartbeat_s = now + 1.0
+            self.mav.heartbeat_send(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    def _note(self, msg: mavlink2.MAVLink_message) -> None:
+        kind = msg.get_type()
+        if msg.get_srcComponent() == 1 or kind == "STATUSTEXT":
+            self.latest[kind] = msg
+        if kind == "STATUSTEXT":
+            # chunks of one long text share a non-zero id (§2.9): join them
+            if msg.id and self._chunk_id == msg.id and self.statustexts:
+                self.statustexts[-1] += msg.text
+            else:
+                self.statustexts.append(msg.text)
+            self._chunk_id = msg.id
+        elif kind == "MISSION_ITEM_REACHED":
+            pos = self.latest.get("LOCAL_POSITION_NED")
+            self.reached.append((msg.seq, None if pos is None else (pos.x, pos.y, pos.z)))
+
+    def receive(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
+        """The next message within ``timeout_s`` (heartbeating meanwhile), or None."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self._heartbeat_if_due()
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            msg = self.conn.recv_match(blocking=True, timeout=min(remaining, 0.1))
+            if msg is None:
+                continue
+            if msg.get_type() == "BAD_DATA":
+                continue
+            self._note(msg)
+            return msg
+
+    def wait(
+        self,
+        kind: str,
+        predicate: Callable[[mavlink2.MAVLink_message], bool] = lambda m: True,
+        *,
+        timeout_s: float,
+        what: str,
+        from_component: int | None = 1,
+    ) -> mavlink2.MAVLink_message:
+        """The first ``kind`` message satisfying ``predicate``; AssertionError after timeout."""
+        deadline = time.monotonic() + timeout_s
+        last = None
+        while time.monotonic() < deadline:
+            msg = self.receive(deadline - time.monotonic())
+            if msg is None or msg.get_type() != kind:
+                continue
+            if from_component is not None and msg.get_srcComponent() != from_component:
+                continue
+            last = msg
+            if predicate(msg):
+                return msg
+        raise AssertionError(
+            f"timed out after {timeout_s:g} s waiting for {what}; last {kind}: {last}; "
+            f"recent STATUSTEXT: {self.statustexts[-5:]}"
+        )
+
+    def wait_statustext(self, fragment: str, timeout_s: float = 5.0) -> str:
+        """A STATUSTEXT containing ``fragment``, already received or arriving in time."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            for text in self.statustexts:
+                if fragment in text:
+                    return text
+            if time.monotonic() >= deadline:
+                raise AssertionError(
+                    f"no STATUSTEXT with {fragment!r} within {timeout_s:g} s; "
+                    f"got {self.statustexts[-8:]}"
+                )
+            self.receive(0.05)
+
+    def wait_heartbeat(self, timeout_s: float = 10.0) -> mavlink2.MAVLink_message:
+        return self.wait(
+            "HEARTBEAT",
+            lambda m: m.get_srcSystem() == self.target_system,
+            timeout_s=timeout_s,
+            what="the FCU heartbeat",
+        )
+
+    # ---- commands -----------------------------------------------------------------------
+
+    def command(
+        self, command: int, *params: float, timeout_s: float = 5.0
+    ) -> mavlink2.MAVLink_message:
+        """COMMAND_LONG (unset params NaN, as MAVSDK sends) and its COMMAND_ACK."""
+        values = list(params) + [math.nan] * (7 - len(params))
+        self.mav.command_long_send(self.target_system, self.target_component, command, 0, *values)
+        return self.wait(
+            "COMMAND_ACK",
+            lambda m: m.command == command,
+            timeout_s=timeout_s,
+            what=f"COMMAND_ACK for command {command}",
+        )
+
+    def set_mode(self, main_mode: int, sub_mode: int) -> mavlink2.MAVLink_message:
+        return self.command(
+            mavlink2.MAV_CMD_DO_SET_MODE,
+            mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            main_mode,
+            sub_mode,
+        )
+
+    # ---- missions -----------------------------------------------------------------------
+
+    def upload_mission(self, items: Sequence[dict[str, float]], timeout_s: float = 10.0) -> int:
+        """Upload ``items`` (MISSION_ITEM_INT fields) and return the final MISSION_ACK type."""
+        self.mav.mission_count_send(self.target_system, self.target_component, len(items), 0)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            msg = self.receive(deadline - time.monotonic())
+            if msg is None:
+                continue
+            kind = msg.get_type()
+            if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+                self.mav.mission_item_int_send(
+                    self.target_system, self.target_component, **items[msg.seq]
+                )
+            elif kind == "MISSION_ACK":
+                return msg.type
+        raise AssertionError(
+            f"mission upload of {len(items)} items: no MISSION_ACK in {timeout_s} s"
+        )
+
+    def download_mission(self, timeout_s: float = 10.0) -> list[mavlink2.MAVLink_message]:
+        self.mav.mission_request_list_send(self.target_system, self.target_component, 0)
+        count_msg = self.wait(
+            "MISSION_COUNT", timeout_s=timeout_s, what="MISSION_COUNT of a download"
+        )
+        items = []
+        for seq in range(count_msg.count):
+            self.mav.mission_request_int_send(self.target_system, self.target_component, seq, 0)
+            items.append(
+                self.wait(
+                    "MISSION_ITEM_INT",
+                    lambda m, seq=seq: m.seq == seq,
+                    timeout_s=timeout_s,
+                    what=f"mission item {seq}",
+                )
+            )
+        self.mav.mission_ack_send(
+            self.target_system, self.target_component, mavlink2.MAV_MISSION_ACCEPTED, 0
+        )
+        return items
+
+    # ---- parameters ---------------------------------------------------------------------
+
+    def param_set(self, name: str, value: float, param_type: int) -> mavlink2.MAVLink_message:
+        """PARAM_SET (bytewise encoding) and the PARAM_VALUE echo of the FCU."""
+        import struct
+
+        wire = value
+        if param_type == mavlink2.MAV_PARAM_TYPE_INT32:
+            wire = struct.unpack("<f", struct.pack("<i", int(value)))[0]
+        self.mav.param_set_send(
+            self.target_system, self.target_component, name.encode(), wire, param_type
+        )
+        return self.wait(
+            "PARAM_VALUE",
+            lambda m: m.param_id == name,
+            timeout_s=5.0,
+            what=f"PARAM_VALUE echo of {name}",
+        )
+
+
+def position_ned_m(msg: mavlink2.MAVLink_message) -> tuple[float, float, float]:
+    return (msg.x, msg.y, msg.z)

@@ -1,0 +1,250 @@
+"""Lockstep, determinism and process lifecycle of the SITL, with real processes on loopback.
+
+* The simulator alone against a minimal FCU written here with pymavlink: it integrates only
+  after the answer of the same ``time_usec``, and a missing answer is a counted, reported stall
+  with the step's sensors sent again, never a step with an invented command.
+* The FCU alone against a simulator that is frozen (SIGSTOP): the loss is reported CRITICAL
+  and the landed vehicle is disarmed.
+* ``mars-sitl run``: same seed, same flight; SIGTERM stops both children; a dying child ends
+  the run with one sentence.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from pymavlink.dialects.v20 import common as mavlink2
+from sitl_harness import GroundStation, SitlPorts, free_udp_ports, running_sitl, start_sitl
+from test_sitl_e2e import item, square_mission
+
+from fcu.flight_modes import FlightMode, decode
+from sim_bridge import hil_codec
+from sim_bridge.actuators import ActuatorCommands
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def start_module(module: str, *args: str) -> subprocess.Popen[str]:
+    process = subprocess.Popen(
+        [sys.executable, "-m", module, *args],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO,
+    )
+    assert process.stdout is not None
+    deadline = time.monotonic() + 30.0
+    for line in process.stdout:  # bounded: the child prints two lines before ready
+        if line.strip() == "ready":
+            return process
+        if time.monotonic() > deadline:
+            break
+    process.kill()
+    raise AssertionError(f"{module} did not print ready: {process.stderr.read()}")
+
+
+def stop(process: subprocess.Popen[str]) -> str:
+    if process.poll() is None:
+        process.send_signal(signal.SIGCONT)
+        process.terminate()
+    out, _ = process.communicate(timeout=15)
+    return out
+
+
+class MiniFcu:
+    """A bare HIL client: answers HIL_SENSOR with HIL_ACTUATOR_CONTROLS of the same time."""
+
+    def __init__(self, sim_port: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.05)
+        self.sim = ("127.0.0.1", sim_port)
+        self.mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.mav.robust_parsing = True
+        self.sock.sendto(
+            mavlink2.MAVLink_heartbeat_message(3, 0, 0, 0, 3, 3).pack(self.mav), self.sim
+        )
+
+    def receive(self, timeout_s: float) -> list[mavlink2.MAVLink_message]:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                data, _ = self.sock.recvfrom(65535)
+            except TimeoutError:
+                continue
+            return [m for m in self.mav.parse_buffer(data) or () if m.get_type() != "BAD_DATA"]
+        return []
+
+    def next_sensor(self, timeout_s: float) -> mavlink2.MAVLink_message:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for msg in self.receive(deadline - time.monotonic()):
+                if msg.get_type() == "HIL_SENSOR":
+                    return msg
+        raise AssertionError(f"no HIL_SENSOR within {timeout_s:g} s")
+
+    def answer(self, time_usec: int, commands: ActuatorCommands) -> None:
+        fields = hil_codec.actuator_controls_fields(commands, time_usec, True)
+        self.sock.sendto(
+            mavlink2.MAVLink_hil_actuator_controls_message(**fields).pack(self.mav), self.sim
+        )
+
+
+def test_simulator_waits_for_the_answer_and_reports_stalls() -> None:
+    (port,) = free_udp_ports(1)
+    sim = start_module("sim_bridge", f"--port={port}", "--speed=max")
+    fcu = MiniFcu(port)
+    try:
+        stamps = []
+        for _ in range(20):  # answer 20 steps: time advances one step per answer
+            sensor = fcu.next_sensor(2.0)
+            stamps.append(sensor.time_usec)
+            fcu.answer(sensor.time_usec, ActuatorCommands.idle())
+        assert stamps == [2500 * k for k in range(20)], stamps  # 400 Hz, exact microseconds
+        # stop answering: the same step comes again after SIM_STALL_MS (1 s) with a STATUSTEXT,
+        # and time does not move on
+        t0 = time.monotonic()
+        seen: list[mavlink2.MAVLink_message] = []
+        while time.monotonic() - t0 < 2.6:
+            seen.extend(fcu.receive(0.1))
+        resent = [m.time_usec for m in seen if m.get_type() == "HIL_SENSOR"]
+        texts = [m.text for m in seen if m.get_type() == "STATUSTEXT"]
+        next_usec = 2500 * 20
+        # 2.6 s of silence with a 1 s stall timeout: the first send and two re-sends
+        assert resent == [next_usec] * 3, resent
+        assert len(texts) == 2 and all("stall" in t for t in texts), texts
+        # answering again lets time continue from exactly where it stopped
+        fcu.answer(next_usec, ActuatorCommands.idle())
+        assert fcu.next_sensor(2.0).time_usec == next_usec + 2500
+    finally:
+        out = stop(sim)
+    assert "2 stalls" in out, out
+
+
+def test_fcu_reports_simulator_loss_and_disarms_on_the_ground() -> None:
+    ports = SitlPorts.free()
+    sim = start_module("sim_bridge", f"--port={ports.sim}", "--speed=1")
+    fcu = start_module(
+        "fcu",
+        f"--sim-port={ports.sim}",
+        f"--gcs-bind-port={ports.gcs_bind}",
+        f"--api-bind-port={ports.api_bind}",
+        f"--gcs-port={ports.gcs_remote}",
+        f"--api-port={ports.api_remote}",
+    )
+
+    class Ports:  # what GroundStation needs of a Sitl
+        pass
+
+    handle = Ports()
+    handle.ports, handle.sysid = ports, 1  # type: ignore[attr-defined]
+    gcs = GroundStation(handle)  # type: ignore[arg-type]
+    try:
+        gcs.wait_heartbeat()
+        assert gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
+        sim.send_signal(signal.SIGSTOP)
+        frozen_at = time.monotonic()
+        hb = gcs.wait(
+            "HEARTBEAT",
+            lambda m: m.system_status == mavlink2.MAV_STATE_CRITICAL,
+            timeout_s=5.0,
+            what="system_status CRITICAL",
+        )
+        gcs.wait("HEARTBEAT", lambda m: not m.base_mode & 128, timeout_s=5.0, what="disarm")
+        assert time.monotonic() - frozen_at >= 1.0  # FS_SIM_TIMEOUT, wall clock
+        gcs.wait_statustext("simulator data lost")
+        assert hb.get_srcComponent() == 1
+        # arming is refused while the simulator is silent, with the reason
+        ack = gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        assert ack.result == mavlink2.MAV_RESULT_DENIED
+        gcs.wait_statustext("arm refused")
+    finally:
+        gcs.close()
+        stop(fcu)
+        stop(sim)
+
+
+def test_same_seed_same_flight(tmp_path: Path) -> None:
+    """Two --speed max runs of one mission in gusts give identical ground truth from lift-off."""
+    truths = []
+    for run in range(2):
+        csv = tmp_path / f"truth{run}.csv"
+        with running_sitl(gusts="S2_moderate", seed=7, extra=(f"--truth-csv={csv}",)) as sitl:
+            gcs = GroundStation(sitl)
+            gcs.wait_heartbeat()
+            assert gcs.upload_mission(square_mission()) == mavlink2.MAV_MISSION_ACCEPTED
+            # MISSION_START arms and starts in one command (PX4), so the flight clock of the
+            # FCU and the simulator's lift-off are the same step in both runs
+            assert gcs.command(mavlink2.MAV_CMD_MISSION_START, 0, 4).result == 0
+            gcs.wait("HEARTBEAT", lambda m: not m.base_mode & 128, timeout_s=90.0, what="end")
+            gcs.close()
+        rows = csv.read_text().splitlines()[1:]
+        flying = [r.split(",", 2)[2] for r in rows if float(r.split(",")[2]) > 0.0]
+        truths.append(flying)
+    a, b = truths
+    assert len(a) > 400 * 20, f"only {len(a)} flight steps recorded"  # a ~30 s flight
+    n = min(len(a), len(b))
+    mismatch = next((k for k in range(n) if a[k] != b[k]), None)
+    assert mismatch is None, (
+        f"flights differ at flight step {mismatch}: {a[mismatch]} / {b[mismatch]}"
+    )
+    # after touchdown the runs may differ in how long they sat before being stopped
+    assert abs(len(a) - len(b)) < 400 * 5
+
+
+def test_sigterm_stops_both_processes() -> None:
+    sitl = start_sitl(speed="1")
+    code = sitl.stop()
+    assert code == 0, sitl.errors
+    time.sleep(0.5)
+    leftover = subprocess.run(
+        ["pgrep", "-f", f"--port={sitl.ports.sim}"], capture_output=True, text=True
+    )
+    assert leftover.stdout.strip() == "", f"children left running: {leftover.stdout}"
+
+
+def test_a_dying_child_ends_the_run_with_one_sentence() -> None:
+    sitl = start_sitl(speed="1")
+    try:
+        found = subprocess.run(
+            ["pgrep", "-f", f"sim_bridge.*--port={sitl.ports.sim}"],
+            capture_output=True,
+            text=True,
+        )
+        pids = [int(p) for p in found.stdout.split()]
+        assert pids, "simulator child not found"
+        os.kill(pids[0], signal.SIGKILL)
+        code = sitl.process.wait(15)
+    finally:
+        sitl.stop()
+    assert code != 0
+    time.sleep(0.2)
+    assert any("the simulator died" in line for line in sitl.errors), sitl.errors
+    assert not any("Traceback" in line for line in sitl.errors)
+
+
+def test_no_gcs_loss_failsafe_without_a_gcs_ever_seen() -> None:
+    """Without any GCS heartbeat ever, the GCS-loss failsafe never fires (PX4: link first)."""
+    with running_sitl(speed="max") as sitl:
+        gcs = GroundStation(sitl)
+        gcs.heartbeats = False
+        gcs.wait_heartbeat()
+        mission = [item(0, mavlink2.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 2.0)]
+        assert gcs.upload_mission(mission) == mavlink2.MAV_MISSION_ACCEPTED
+        assert gcs.command(mavlink2.MAV_CMD_MISSION_START, 0, 0).result == 0
+        time.sleep(1.0)
+        assert gcs.set_mode(4, 3).result == 0
+        end = time.monotonic() + 7.0  # beyond FS_GCS_TIMEOUT (5 s) of wall time
+        while time.monotonic() < end:
+            gcs.receive(0.1)
+        hb = gcs.wait_heartbeat()
+        assert decode(hb.custom_mode) is FlightMode.HOLD
+        assert not any("GCS link lost" in t for t in gcs.statustexts)
+        gcs.close()
