@@ -14,7 +14,6 @@ Run: ``python benchmarks/bench_sitl.py``. Prints one line per figure.
 
 from __future__ import annotations
 
-import math
 import multiprocessing as mp
 import re
 import socket
@@ -25,11 +24,11 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from pymavlink.dialects.v20 import common as mavlink2
-from sitl_harness import GroundStation, running_sitl
+from sitl_harness import GroundStation, mission_item, running_sitl
 
 from sim_bridge import hil_codec
 from sim_bridge.actuators import ActuatorCommands
-from sim_bridge.geodesy import LocalTangentPlane, to_degE7
+from sim_bridge.geodesy import LocalTangentPlane
 from sim_bridge.imu import ImuSample
 from sim_bridge.state import VehicleState
 
@@ -90,36 +89,15 @@ def ping_pong_rtf() -> float:
     return PING_PONG_STEPS / RATE_HZ / wall
 
 
-def _item(seq: int, command: int, east: float, north: float, up: float, **params: float):
-    geo = LocalTangentPlane().to_geo((east, north, 0.0))
-    fields = {
-        "seq": seq,
-        "frame": mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-        "command": command,
-        "current": int(seq == 0),
-        "autocontinue": 1,
-        "param1": 0.0,
-        "param2": 0.5,
-        "param3": 0.0,
-        "param4": math.nan,
-        "x": to_degE7(geo.lat_deg, kind="lat"),
-        "y": to_degE7(geo.lon_deg, kind="lon"),
-        "z": up,
-        "mission_type": 0,
-    }
-    fields.update(params)
-    return fields
-
-
 def minute_mission() -> list[dict[str, float]]:
     wp = mavlink2.MAV_CMD_NAV_WAYPOINT
     return [
-        _item(0, mavlink2.MAV_CMD_NAV_TAKEOFF, 0, 0, 3),
-        _item(1, wp, 10, 0, 3, param1=1.0),
-        _item(2, wp, 10, 10, 3, param1=1.0),
-        _item(3, wp, 0, 10, 3, param1=1.0),
-        _item(4, wp, 0, 0, 3, param1=1.0),
-        _item(5, mavlink2.MAV_CMD_NAV_LAND, 0, 0, 0, param2=0.0),
+        mission_item(0, mavlink2.MAV_CMD_NAV_TAKEOFF, 0, 0, 3),
+        mission_item(1, wp, 10, 0, 3, param1=1.0, param2=0.5),
+        mission_item(2, wp, 10, 10, 3, param1=1.0, param2=0.5),
+        mission_item(3, wp, 0, 10, 3, param1=1.0, param2=0.5),
+        mission_item(4, wp, 0, 0, 3, param1=1.0, param2=0.5),
+        mission_item(5, mavlink2.MAV_CMD_NAV_LAND, 0, 0, 0),
     ]
 
 

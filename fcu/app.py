@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
 import socket
 import sys
 from collections.abc import Sequence
@@ -28,6 +27,7 @@ from sim_bridge.ports import (
     HIL_BASE_PORT,
     default_api_port,
 )
+from sim_bridge.stop_signal import stop_on_signals
 
 EXIT_BAD_INPUT = 2
 
@@ -55,15 +55,7 @@ def _check_port(value: int, what: str) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    stop_requested = False
-
-    def request_stop(signum: int, frame: object) -> None:
-        del signum, frame
-        nonlocal stop_requested
-        stop_requested = True
-
-    signal.signal(signal.SIGTERM, request_stop)
-    signal.signal(signal.SIGINT, request_stop)
+    stop_requested = stop_on_signals()
     i = args.instance
     system_id = args.sysid if args.sysid is not None else 1 + i
     sockets = []
@@ -125,7 +117,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         flush=True,
     )
     print("ready", flush=True)
-    counters = node.run(lambda: stop_requested)
+    counters = node.run(stop_requested)
     print(
         f"fcu: {counters.steps} control steps, {counters.stalls} stalls,"
         f" {counters.commands} commands, {counters.forwarded} forwarded",

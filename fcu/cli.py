@@ -9,7 +9,7 @@ import argparse
 import json
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from fcu.controllers import CONTROLLERS
@@ -98,34 +98,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _port(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
-    if not 1 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"a UDP port is 1..65535, got {value}")
-    return value
+def _whole_number_in(low: int, high: int, what: str) -> Callable[[str], int]:
+    """An argparse type for a whole number in [low, high], named ``what`` in the error."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"{what} must be {low}..{high}, got {value}")
+        return value
+
+    return parse
 
 
-def _instance(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if not 0 <= value <= 99:
-        raise argparse.ArgumentTypeError(f"the instance must be 0..99, got {value}")
-    return value
-
-
-def _sysid(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if not 1 <= value <= 255:
-        raise argparse.ArgumentTypeError(f"a system id is 1..255, got {value}")
-    return value
+_port = _whole_number_in(1, 65535, "a UDP port")
+_instance = _whole_number_in(0, 99, "the instance")
+_sysid = _whole_number_in(1, 255, "a system id")
 
 
 def add_run_parser(sub: argparse._SubParsersAction) -> None:

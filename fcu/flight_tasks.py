@@ -32,6 +32,7 @@ import numpy as np
 from fcu.nav_params import NavParams
 from fcu.reference import FlatReference
 from fcu.trajectory_base import smoothstep_c4, smoothstep_c4_integral
+from fcu.trajectory_hermite import norm, sub
 from fcu.trajectory_waypoints import Waypoint, WaypointTrajectory
 from sim_bridge.state import Vec3
 
@@ -66,8 +67,8 @@ class FlightTask(Protocol):
 def is_still(ref: FlatReference) -> bool:
     """True if ``ref`` is at rest: no velocity, acceleration or yaw rate to speak of."""
     return (
-        _norm(ref.vel_enu_mps) < STILL_SPEED_MPS
-        and _norm(ref.acc_enu_mps2) < _STILL_ACC_MPS2
+        norm(ref.vel_enu_mps) < STILL_SPEED_MPS
+        and norm(ref.acc_enu_mps2) < _STILL_ACC_MPS2
         and abs(ref.yaw_rate_rad_s) < _STILL_YAW_RATE_RAD_S
         and abs(ref.yaw_acc_rad_s2) < _STILL_YAW_RATE_RAD_S
     )
@@ -136,7 +137,7 @@ def _move(
     start_yaw = start.yaw_rad
     dyaw = 0.0 if yaw_rad is None else math.remainder(yaw_rad - start_yaw, math.tau)
     target = (float(target_enu_m[0]), float(target_enu_m[1]), float(target_enu_m[2]))
-    if _norm(_sub(target, start.pos_enu_m)) < _SAME_POS_M and abs(dyaw) < _SAME_YAW_RAD:
+    if norm(sub(target, start.pos_enu_m)) < _SAME_POS_M and abs(dyaw) < _SAME_YAW_RAD:
         return HoldTask(start)
     trajectory = WaypointTrajectory(
         (Waypoint(start.pos_enu_m, start_yaw), Waypoint(target, start_yaw + dyaw)),
@@ -552,11 +553,3 @@ class Plan:
 def brake_step(params: NavParams) -> Step:
     """A step that brakes the reference to rest (a plain hold if it is still)."""
     return lambda t0_s, start: hold_task(t0_s, start, params)
-
-
-def _norm(v: Sequence[float]) -> float:
-    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-
-
-def _sub(a: Sequence[float], b: Sequence[float]) -> Vec3:
-    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])

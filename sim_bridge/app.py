@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,6 +23,7 @@ from sim_bridge.param_server import ParameterServer
 from sim_bridge.ports import HIL_BASE_PORT
 from sim_bridge.sim_core import SimCore
 from sim_bridge.sim_params import SimParams
+from sim_bridge.stop_signal import stop_on_signals
 from sim_bridge.vehicle import VehicleParams
 
 EXIT_BAD_INPUT = 2
@@ -61,15 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    stop_requested = False
-
-    def request_stop(signum: int, frame: object) -> None:
-        del signum, frame
-        nonlocal stop_requested
-        stop_requested = True
-
-    signal.signal(signal.SIGTERM, request_stop)
-    signal.signal(signal.SIGINT, request_stop)
+    stop_requested = stop_on_signals()
     try:
         if not (math.isfinite(args.rate) and 10.0 <= args.rate <= 2000.0):
             raise ValueError(f"rate must be between 10 and 2000 Hz, got {args.rate:g}")
@@ -96,7 +88,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         server.truth_rows = []
     print(f"sim_bridge: HIL on udp {args.bind}:{link.local_port}", flush=True)
     print("ready", flush=True)
-    counters = server.run(lambda: stop_requested, max_steps=args.max_steps)
+    counters = server.run(stop_requested, max_steps=args.max_steps)
     print(
         f"sim_bridge: {counters.steps} steps ({core.step * core.dt_s:.2f} s simulated),"
         f" {counters.stalls} stalls, {counters.stale_answers} stale answers,"

@@ -26,6 +26,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
+from sim_bridge.geodesy import LocalTangentPlane, to_degE7
+
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER, as QGroundControl (§2.10)
 START_TIMEOUT_S = 30.0  # two Python processes importing numpy/scipy on a loaded 2-core machine
@@ -347,5 +349,26 @@ class GroundStation:
         )
 
 
-def position_ned_m(msg: mavlink2.MAVLink_message) -> tuple[float, float, float]:
-    return (msg.x, msg.y, msg.z)
+def mission_item(
+    seq: int, command: int, east_m: float, north_m: float, up_m: float, **params: float
+) -> dict[str, float]:
+    """MISSION_ITEM_INT fields in frame GLOBAL_RELATIVE_ALT_INT (degE7) at ENU (east, north, up)
+    around the default home, as QGroundControl and MAVSDK send them (§2.6)."""
+    geo = LocalTangentPlane().to_geo((east_m, north_m, 0.0))
+    fields = {
+        "seq": seq,
+        "frame": mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        "command": command,
+        "current": int(seq == 0),
+        "autocontinue": 1,
+        "param1": 0.0,
+        "param2": 0.0,
+        "param3": 0.0,
+        "param4": math.nan,
+        "x": to_degE7(geo.lat_deg, kind="lat"),
+        "y": to_degE7(geo.lon_deg, kind="lon"),
+        "z": up_m,
+        "mission_type": mavlink2.MAV_MISSION_TYPE_MISSION,
+    }
+    fields.update(params)
+    return fields

@@ -14,45 +14,25 @@ import time
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
-from sitl_harness import GroundStation, SitlPorts, mars_sitl_command, running_sitl
+from sitl_harness import GroundStation, SitlPorts, mars_sitl_command, mission_item, running_sitl
 
 from fcu.flight_modes import FlightMode, decode
-from sim_bridge.geodesy import GeoPoint, LocalTangentPlane, from_degE7, to_degE7
+from sim_bridge.geodesy import GeoPoint, LocalTangentPlane, from_degE7
 
 LTP = LocalTangentPlane()
 ACCEPT_RADIUS_M = 0.5
 FLIGHT_TIMEOUT_S = 90.0  # a ~40 s simulated mission at >= 1x real time on a loaded machine
 
 
-def item(seq: int, command: int, east_m: float, north_m: float, up_m: float, **params: float):
-    """A MISSION_ITEM_INT in frame GLOBAL_RELATIVE_ALT_INT (degE7) at ENU (east, north, up)."""
-    geo = LTP.to_geo((east_m, north_m, 0.0))
-    fields = {
-        "seq": seq,
-        "frame": mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-        "command": command,
-        "current": int(seq == 0),
-        "autocontinue": 1,
-        "param1": 0.0,
-        "param2": 0.0,
-        "param3": 0.0,
-        "param4": math.nan,
-        "x": to_degE7(geo.lat_deg, kind="lat"),
-        "y": to_degE7(geo.lon_deg, kind="lon"),
-        "z": up_m,
-        "mission_type": mavlink2.MAV_MISSION_TYPE_MISSION,
-    }
-    fields.update(params)
-    return fields
-
-
 def square_mission() -> list[dict[str, float]]:
     return [
-        item(0, mavlink2.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 3.0),
-        item(1, mavlink2.MAV_CMD_NAV_WAYPOINT, 4.0, 0.0, 3.0, param2=ACCEPT_RADIUS_M),
-        item(2, mavlink2.MAV_CMD_NAV_WAYPOINT, 4.0, 4.0, 3.0, param1=1.0, param2=ACCEPT_RADIUS_M),
-        item(3, mavlink2.MAV_CMD_NAV_WAYPOINT, 0.0, 4.0, 4.0, param2=ACCEPT_RADIUS_M),
-        item(4, mavlink2.MAV_CMD_NAV_LAND, 0.0, 4.0, 0.0),
+        mission_item(0, mavlink2.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 3.0),
+        mission_item(1, mavlink2.MAV_CMD_NAV_WAYPOINT, 4.0, 0.0, 3.0, param2=ACCEPT_RADIUS_M),
+        mission_item(
+            2, mavlink2.MAV_CMD_NAV_WAYPOINT, 4.0, 4.0, 3.0, param1=1.0, param2=ACCEPT_RADIUS_M
+        ),
+        mission_item(3, mavlink2.MAV_CMD_NAV_WAYPOINT, 0.0, 4.0, 4.0, param2=ACCEPT_RADIUS_M),
+        mission_item(4, mavlink2.MAV_CMD_NAV_LAND, 0.0, 4.0, 0.0),
     ]
 
 
@@ -228,9 +208,9 @@ def test_mission_flown_item_by_item_lands_and_disarms(gcs: GroundStation) -> Non
 
 def test_hold_then_rtl(gcs: GroundStation) -> None:
     long_leg = [
-        item(0, mavlink2.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 3.0),
-        item(1, mavlink2.MAV_CMD_NAV_WAYPOINT, 20.0, 0.0, 3.0, param2=ACCEPT_RADIUS_M),
-        item(2, mavlink2.MAV_CMD_NAV_LAND, 20.0, 0.0, 0.0),
+        mission_item(0, mavlink2.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 3.0),
+        mission_item(1, mavlink2.MAV_CMD_NAV_WAYPOINT, 20.0, 0.0, 3.0, param2=ACCEPT_RADIUS_M),
+        mission_item(2, mavlink2.MAV_CMD_NAV_LAND, 20.0, 0.0, 0.0),
     ]
     assert gcs.upload_mission(long_leg) == mavlink2.MAV_MISSION_ACCEPTED
     assert gcs.command(mavlink2.MAV_CMD_MISSION_START, 0, 2).result == 0  # arms too (PX4)
@@ -335,8 +315,8 @@ def test_gcs_loss_triggers_rtl_after_timeout() -> None:
         timeout_s = 2.0  # the smallest FS_GCS_TIMEOUT, to keep the test short
         gcs.param_set("FS_GCS_TIMEOUT", timeout_s, mavlink2.MAV_PARAM_TYPE_REAL32)
         loiter = [
-            item(0, mavlink2.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 2.0),
-            item(1, mavlink2.MAV_CMD_NAV_LOITER_TIME, 0.0, 0.0, 2.0, param1=120.0),
+            mission_item(0, mavlink2.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 2.0),
+            mission_item(1, mavlink2.MAV_CMD_NAV_LOITER_TIME, 0.0, 0.0, 2.0, param1=120.0),
         ]
         assert gcs.upload_mission(loiter) == mavlink2.MAV_MISSION_ACCEPTED
         assert gcs.command(mavlink2.MAV_CMD_MISSION_START, 0, 1).result == 0

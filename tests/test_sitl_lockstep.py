@@ -15,47 +15,40 @@ import os
 import signal
 import socket
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
-from sitl_harness import GroundStation, SitlPorts, free_udp_ports, running_sitl, start_sitl
-from test_sitl_e2e import item, square_mission
+from sitl_harness import (
+    START_TIMEOUT_S,
+    GroundStation,
+    SitlPorts,
+    free_udp_ports,
+    mission_item,
+    running_sitl,
+    start_sitl,
+)
+from test_sitl_e2e import square_mission
 
 from fcu.flight_modes import FlightMode, decode
+from fcu.launcher import Child, start_child, stop_child, wait_ready
 from sim_bridge import hil_codec
 from sim_bridge.actuators import ActuatorCommands
 
-REPO = Path(__file__).resolve().parents[1]
+
+def start_module(module: str, *args: str) -> Child:
+    """Start ``python -m module`` the way ``mars-sitl run`` does, once it has printed ready."""
+    child = start_child(module, module, args)
+    wait_ready(child, START_TIMEOUT_S)
+    return child
 
 
-def start_module(module: str, *args: str) -> subprocess.Popen[str]:
-    process = subprocess.Popen(
-        [sys.executable, "-m", module, *args],
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=REPO,
-    )
-    assert process.stdout is not None
-    deadline = time.monotonic() + 30.0
-    for line in process.stdout:  # bounded: the child prints two lines before ready
-        if line.strip() == "ready":
-            return process
-        if time.monotonic() > deadline:
-            break
-    process.kill()
-    raise AssertionError(f"{module} did not print ready: {process.stderr.read()}")
-
-
-def stop(process: subprocess.Popen[str]) -> str:
-    if process.poll() is None:
-        process.send_signal(signal.SIGCONT)
-        process.terminate()
-    out, _ = process.communicate(timeout=15)
-    return out
+def stop(child: Child) -> str:
+    """Stop the child (also when frozen) and return everything it printed."""
+    child.process.send_signal(signal.SIGCONT)
+    stop_child(child)
+    time.sleep(0.1)  # the output pump reads the last lines
+    return "\n".join(child.lines)
 
 
 class MiniFcu:
@@ -149,7 +142,7 @@ def test_fcu_reports_simulator_loss_and_disarms_on_the_ground() -> None:
     try:
         gcs.wait_heartbeat()
         assert gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
-        sim.send_signal(signal.SIGSTOP)
+        sim.process.send_signal(signal.SIGSTOP)
         frozen_at = time.monotonic()
         hb = gcs.wait(
             "HEARTBEAT",
@@ -236,7 +229,7 @@ def test_no_gcs_loss_failsafe_without_a_gcs_ever_seen() -> None:
         gcs = GroundStation(sitl)
         gcs.heartbeats = False
         gcs.wait_heartbeat()
-        mission = [item(0, mavlink2.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 2.0)]
+        mission = [mission_item(0, mavlink2.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 2.0)]
         assert gcs.upload_mission(mission) == mavlink2.MAV_MISSION_ACCEPTED
         assert gcs.command(mavlink2.MAV_CMD_MISSION_START, 0, 0).result == 0
         time.sleep(1.0)
