@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import math
 import select
+import sys
 import time
+import traceback
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
@@ -96,6 +98,8 @@ class FcuCounters:
     gcs_failsafes: int = 0
     commands: int = 0
     forwarded: int = 0
+    rejected_nav: int = 0  # ODOMETRY that could not be read or was not finite: not flown on
+    handler_errors: int = 0  # messages whose handling raised: reported, the process goes on
 
 
 @dataclass(frozen=True, slots=True)
@@ -293,12 +297,20 @@ class FcuNode:
             ready, _, _ = select.select(links, [], [], self._wait_s(now))
             for link in ready:
                 for msg in link.receive():
-                    self.dispatch(link, msg)
+                    try:
+                        self.dispatch(link, msg)
+                    except Exception as exc:  # a bug must not take the vehicle down
+                        self._internal_error(msg.get_type(), exc)
             if self._pending_usec is not None:
                 self._control_step(self._pending_usec)
                 self._pending_usec = None
             self.housekeeping(time.perf_counter())
         return self.counters
+
+    def _internal_error(self, kind: str, exc: Exception) -> None:
+        self.counters.handler_errors += 1
+        traceback.print_exception(exc, file=sys.stderr)
+        self.status(mavlink2.MAV_SEVERITY_ERROR, f"internal error on {kind}: {type(exc).__name__}")
 
     def _wait_s(self, now: float) -> float:
         due = min(self._next_heartbeat_s, self._next_mission_current_s)
@@ -345,7 +357,15 @@ class FcuNode:
 
     def _from_sim(self, kind: str, msg: mavlink2.MAVLink_message) -> None:
         if kind == "ODOMETRY":
-            self.nav = hil_codec.odometry_to_state(msg)
+            try:
+                nav = hil_codec.odometry_to_state(msg)
+            except hil_codec.HilCodecError:
+                self.counters.rejected_nav += 1
+                return
+            if not all(map(math.isfinite, nav.to_vector())):
+                self.counters.rejected_nav += 1
+                return
+            self.nav = nav
         elif kind == "HIL_SENSOR":
             now = time.perf_counter()
             if self.sim_watch.seen(now):
@@ -534,7 +554,7 @@ class FcuNode:
             heartbeat = self._heartbeat()
             self.send_ground(heartbeat)
             if self.sim_watch.last_seen_s is None or self.sim_watch.lost:
-                self.links.hil.send(heartbeat)  # the simulator starts on our first datagram
+                self.links.hil.send(heartbeat)  # the simulator starts on our first heartbeat
         due = self.streams.due(now)
         if due:
             snap = self.snapshot()

@@ -1,7 +1,7 @@
 """The simulator process's MAVLink module: the HIL lockstep server on UDP 4560+i.
 
 Protocol (PX4's simulator MAVLink API, mavlink-protocol.md §1.1, over UDP with the roles of
-ARCHITECTURE.md): the simulator binds the port and waits for the FCU's first datagram. Then,
+ARCHITECTURE.md): the simulator binds the port and waits for the FCU's first HEARTBEAT. Then,
 every step, it sends ``ODOMETRY`` (the navigation solution), ``HIL_STATE_QUATERNION`` (ground
 truth) and ``HIL_SENSOR`` (the IMU, whose ``time_usec`` is the FCU clock) in one datagram, and
 waits for the ``HIL_ACTUATOR_CONTROLS`` of that same ``time_usec``. Only then does it integrate.
@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import math
 import select
+import sys
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -47,6 +49,7 @@ class SimCounters:
     stalls: int = 0  # waits for HIL_ACTUATOR_CONTROLS that ran into SIM_STALL_MS
     stale_answers: int = 0  # HIL_ACTUATOR_CONTROLS for a step that is not the current one
     late_steps: int = 0  # paced runs: steps that started after their wall-clock time
+    handler_errors: int = 0  # messages whose handling raised: reported, the loop goes on
 
 
 class HilServer:
@@ -132,7 +135,16 @@ class HilServer:
     # ---- incoming ---------------------------------------------------------------------------
 
     def _handle(self, msg: mavlink2.MAVLink_message) -> None:
-        """Services other than lockstep: parameters of the SIM_* table."""
+        """Services other than lockstep; a failure is counted and reported, never fatal."""
+        try:
+            self._serve(msg)
+        except Exception as exc:  # a bug in a service must not stop the plant
+            self.counters.handler_errors += 1
+            traceback.print_exception(exc, file=sys.stderr)
+            self.status(mavlink2.MAV_SEVERITY_ERROR, f"sim error on {msg.get_type()}")
+
+    def _serve(self, msg: mavlink2.MAVLink_message) -> None:
+        """Parameters of the SIM_* table."""
         if msg.get_type() not in PARAM_MESSAGES:
             return
         if not addressed_to(msg, self.system_id, SIM_COMPONENT_ID):
@@ -151,14 +163,15 @@ class HilServer:
         return self.params.table(SimParams).stall_timeout_ms * 1e-3
 
     def wait_for_fcu(self, stop: Callable[[], bool]) -> bool:
-        """Block until the FCU's first datagram arrives (True) or ``stop()`` (False)."""
+        """Block until an autopilot's HEARTBEAT arrives (True) or ``stop()`` (False)."""
         while not stop():
             ready, _, _ = select.select([self.link], [], [], _POLL_S)
             if ready:
-                for msg in self.link.receive():
-                    self._handle(msg)
-                if self.link.peers:
-                    return True
+                for msg, sender in self.link.receive_with_senders():
+                    if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1:
+                        # lockstep is point to point: only this autopilot drives the plant
+                        self.link.lock_to(sender)
+                        return True
         return False
 
     def run(self, stop: Callable[[], bool], max_steps: int | None = None) -> SimCounters:

@@ -39,6 +39,7 @@ class LinkCounters:
     tx_messages: int = 0
     tx_errors: int = 0  # sends the OS refused (peer gone, buffer full)
     peers_refused: int = 0  # senders beyond _MAX_PEERS, not answered
+    rx_foreign: int = 0  # datagrams from other senders on a link locked to one peer
 
 
 def bind_udp(host: str, port: int, what: str) -> socket.socket:
@@ -71,6 +72,7 @@ class UdpLink:
         self.sock = sock
         self.remote = remote
         self.peers: list[Address] = []
+        self.locked = False
         self.mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self.mav.robust_parsing = True
         self.counters = LinkCounters()
@@ -84,7 +86,11 @@ class UdpLink:
 
     def receive(self) -> list[mavlink2.MAVLink_message]:
         """Every message waiting on the socket (non-blocking); bad frames are counted."""
-        messages: list[mavlink2.MAVLink_message] = []
+        return [msg for msg, _ in self.receive_with_senders()]
+
+    def receive_with_senders(self) -> list[tuple[mavlink2.MAVLink_message, Address]]:
+        """Like :meth:`receive`, with the address each message came from."""
+        messages: list[tuple[mavlink2.MAVLink_message, Address]] = []
         counters = self.counters
         while True:
             try:
@@ -96,18 +102,40 @@ class UdpLink:
                 counters.tx_errors += 1
                 continue
             counters.rx_datagrams += 1
+            if self.locked and addr != self.remote:
+                counters.rx_foreign += 1
+                continue
             self._remember(addr)
             try:
                 parsed = self.mav.parse_buffer(data) or ()
             except mavlink2.MAVError:
+                parsed = ()
                 counters.rx_bad += 1
-                continue
+            if self._drop_partial_frame():
+                counters.rx_bad += 1
             for msg in parsed:
                 if msg.get_type() == "BAD_DATA":
                     counters.rx_bad += 1
                 else:
                     counters.rx_messages += 1
-                    messages.append(msg)
+                    messages.append((msg, addr))
+
+    def _drop_partial_frame(self) -> bool:
+        """Forget bytes left over from this datagram: over UDP a frame never spans datagrams,
+        so a tail is a truncated frame and must not swallow the start of the next datagram."""
+        mav = self.mav
+        if mav.buf_len() == 0:
+            return False
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+        return True
+
+    def lock_to(self, addr: Address) -> None:
+        """Talk to ``addr`` only: a point-to-point link (the HIL link once the FCU is known)."""
+        self.remote = addr
+        self.peers.clear()
+        self.locked = True
 
     def _remember(self, addr: Address) -> None:
         if addr == self.remote or addr in self.peers:

@@ -17,7 +17,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import GroundStation, SitlPorts, mars_sitl_command, mission_item, running_sitl
 
 from fcu.flight_modes import FlightMode, decode
-from sim_bridge.geodesy import GeoPoint, LocalTangentPlane, from_degE7
+from sim_bridge.geodesy import GeoPoint, LocalTangentPlane, from_degE7, to_degE7
 
 LTP = LocalTangentPlane()
 ACCEPT_RADIUS_M = 0.5
@@ -368,3 +368,182 @@ def test_port_taken_is_one_sentence() -> None:
     assert "Traceback" not in done.stderr
     assert f"{ports.sim} is already in use" in done.stderr
     assert done.stderr.strip().count("\n") == 0, done.stderr
+
+
+# ---- commands, rates, routing, bad input ----------------------------------------------------
+
+
+def count_messages(gcs: GroundStation, kind: str, seconds: float) -> int:
+    end = time.monotonic() + seconds
+    count = 0
+    while time.monotonic() < end:
+        msg = gcs.receive(end - time.monotonic())
+        if msg is not None and msg.get_type() == kind and msg.get_srcComponent() == 1:
+            count += 1
+    return count
+
+
+def test_message_interval_and_requested_messages(gcs: GroundStation) -> None:
+    attitude = mavlink2.MAVLINK_MSG_ID_ATTITUDE
+    default = count_messages(gcs, "ATTITUDE", 2.0)
+    assert 70 <= default <= 110, default  # PX4 SITL's 50 Hz on the GCS link, +-30 % slack
+    ack = gcs.command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, attitude, 200_000)  # 5 Hz
+    assert ack.result == mavlink2.MAV_RESULT_ACCEPTED
+    slow = count_messages(gcs, "ATTITUDE", 2.0)
+    assert 7 <= slow <= 13, slow  # 10 expected; one late or early message either side
+    assert gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 244, attitude).result == 0
+    interval = gcs.wait("MESSAGE_INTERVAL", timeout_s=3.0, what="MESSAGE_INTERVAL")
+    assert (interval.message_id, interval.interval_us) == (attitude, 200_000)
+    assert gcs.command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, attitude, -1).result == 0
+    count_messages(gcs, "ATTITUDE", 0.2)  # messages already in flight
+    assert count_messages(gcs, "ATTITUDE", 1.0) == 0
+    ack = gcs.command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 100_000)
+    assert ack.result == mavlink2.MAV_RESULT_UNSUPPORTED
+
+    assert gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 242).result == 0
+    home = gcs.wait("HOME_POSITION", timeout_s=3.0, what="HOME_POSITION")
+    assert (home.latitude, home.longitude) == (
+        to_degE7(LTP.home.lat_deg, kind="lat"),
+        to_degE7(LTP.home.lon_deg, kind="lon"),
+    )
+
+
+def test_takeoff_reposition_and_forced_disarm(gcs: GroundStation) -> None:
+    assert gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
+    ack = gcs.command(mavlink2.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 6), 3.0)
+    assert ack.result == mavlink2.MAV_RESULT_ACCEPTED
+    wait_altitude(gcs, 3.0, 0.05, timeout_s=30.0)
+    gcs.wait("HEARTBEAT", in_mode(FlightMode.HOLD), timeout_s=10.0, what="HOLD after takeoff")
+
+    target = LTP.to_geo((3.0, 2.0, 0.0))  # 3 m east, 2 m north, then 4 m above home
+    gcs.mav.command_int_send(
+        1,
+        1,
+        mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        mavlink2.MAV_CMD_DO_REPOSITION,
+        0,
+        0,
+        -1.0,
+        0.0,
+        0.0,
+        math.nan,
+        to_degE7(target.lat_deg, kind="lat"),
+        to_degE7(target.lon_deg, kind="lon"),
+        4.0,
+    )
+    ack = gcs.wait("COMMAND_ACK", lambda m: m.command == 192, timeout_s=5.0, what="reposition ACK")
+    assert ack.result == mavlink2.MAV_RESULT_ACCEPTED
+    there = gcs.wait(
+        "LOCAL_POSITION_NED",
+        lambda m: (
+            math.dist((m.y, m.x, -m.z), (3.0, 2.0, 4.0)) < 0.05 and math.hypot(m.vx, m.vy) < 0.02
+        ),
+        timeout_s=40.0,
+        what="at rest at the reposition target within 5 cm",
+    )
+    assert there is not None
+
+    ack = gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+    assert ack.result == mavlink2.MAV_RESULT_DENIED
+    gcs.wait_statustext("disarm refused: in air")
+    ack = gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)  # kill switch
+    assert ack.result == mavlink2.MAV_RESULT_ACCEPTED
+    wait_disarmed(gcs, timeout_s=5.0)
+
+
+def test_mission_in_mixed_frames_from_a_set_current_item(gcs: GroundStation) -> None:
+    home_alt_m = LTP.home.alt_m
+    local_ned = {  # LOCAL_NED: x north, y east in metres x 1e4, z down in metres
+        **mission_item(2, mavlink2.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, 0.0, param2=0.3),
+        "frame": mavlink2.MAV_FRAME_LOCAL_NED,
+        "x": 3 * 10_000,
+        "y": 2 * 10_000,
+        "z": -2.5,
+    }
+    global_abs = mission_item(4, mavlink2.MAV_CMD_NAV_WAYPOINT, -2.0, 1.0, 0.0, param2=0.3)
+    global_abs.update(frame=mavlink2.MAV_FRAME_GLOBAL_INT, z=home_alt_m + 3.5)
+    speed = {
+        **mission_item(3, mavlink2.MAV_CMD_DO_CHANGE_SPEED, 0.0, 0.0, 0.0),
+        "frame": mavlink2.MAV_FRAME_MISSION,
+        "param1": 1.0,
+        "param2": 1.0,
+        "param3": -1.0,
+        "x": 0,
+        "y": 0,
+    }
+    mission = [
+        mission_item(0, mavlink2.MAV_CMD_NAV_WAYPOINT, 9.0, 9.0, 3.0),  # skipped by set current
+        mission_item(1, mavlink2.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 2.5),
+        local_ned,
+        speed,
+        global_abs,
+        {**mission_item(5, mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0.0, 0.0, 0.0), "x": 0, "y": 0},
+    ]
+    mission[3]["frame"] = mavlink2.MAV_FRAME_MISSION
+    assert gcs.upload_mission(mission) == mavlink2.MAV_MISSION_ACCEPTED
+    gcs.mav.mission_set_current_send(1, 1, 1)
+    gcs.wait("MISSION_CURRENT", lambda m: m.seq == 1, timeout_s=3.0, what="current item 1")
+    assert gcs.command(mavlink2.MAV_CMD_MISSION_START).result == 0  # NaN first: the current
+    wait_disarmed(gcs)
+    # DO items are done, not reached: PX4 reports MISSION_ITEM_REACHED for NAV items only
+    assert [seq for seq, _ in gcs.reached] == [1, 2, 4, 5]
+    expected_enu = {2: (2.0, 3.0, 2.5), 4: (-2.0, 1.0, 3.5)}
+    for seq, pos_ned in gcs.reached:
+        if seq in expected_enu:
+            assert pos_ned is not None
+            got = (pos_ned[1], pos_ned[0], -pos_ned[2])
+            error = math.dist(got, expected_enu[seq])
+            assert error < 0.3 + 0.05, f"item {seq} reached {error:.3f} m away"  # radius + lag
+    home = gcs.latest["LOCAL_POSITION_NED"]
+    assert math.hypot(home.x, home.y) < ACCEPT_RADIUS_M  # RTL landed at home
+
+
+def test_hil_traffic_stays_off_the_gcs_link(gcs: GroundStation) -> None:
+    end = time.monotonic() + 2.5
+    kinds: set[tuple[str, int]] = set()
+    while time.monotonic() < end:
+        msg = gcs.receive(end - time.monotonic())
+        if msg is not None:
+            kinds.add((msg.get_type(), msg.get_srcComponent()))
+    hil = {"HIL_SENSOR", "HIL_STATE_QUATERNION", "ODOMETRY", "HIL_ACTUATOR_CONTROLS"}
+    assert not {kind for kind, _ in kinds} & hil
+    assert ("HEARTBEAT", 25) in kinds  # the simulator's own heartbeat is forwarded
+
+
+def test_malformed_input_is_counted_not_fatal(sitl, gcs: GroundStation) -> None:
+    rng = __import__("random").Random(3)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
+        for size in (0, 1, 7, 64, 280, 1500):  # empty, tiny, garbage, longer than any frame
+            raw.sendto(
+                bytes(rng.randrange(256) for _ in range(size)), ("127.0.0.1", sitl.ports.gcs_bind)
+            )
+        good = mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(
+            mavlink2.MAVLink(None, 200, 1)
+        )
+        raw.sendto(good[:-3], ("127.0.0.1", sitl.ports.gcs_bind))  # truncated
+        raw.sendto(good[:-1] + bytes([good[-1] ^ 0xFF]), ("127.0.0.1", sitl.ports.gcs_bind))  # CRC
+        raw.sendto(b"garbage", ("127.0.0.1", sitl.ports.sim))  # a stranger on the HIL port
+    # commands full of NaN and nonsense are answered, not fatal
+    for command in (
+        mavlink2.MAV_CMD_COMPONENT_ARM_DISARM,
+        mavlink2.MAV_CMD_DO_SET_MODE,
+        mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT,
+        mavlink2.MAV_CMD_DO_REPOSITION,
+        mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
+        mavlink2.MAV_CMD_REQUEST_MESSAGE,
+        mavlink2.MAV_CMD_MISSION_START,
+    ):
+        ack = gcs.command(command, *([math.nan] * 7))
+        assert ack.result != mavlink2.MAV_RESULT_ACCEPTED or command in (
+            mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT,  # NaN = keep the current item
+        ), (command, ack.result)
+    gcs.param_set("NAV_SPEED", math.inf, mavlink2.MAV_PARAM_TYPE_REAL32)
+    gcs.mav.param_set_send(1, 1, b"A_NAME_OF_16_CHR", 1.0, mavlink2.MAV_PARAM_TYPE_REAL32)
+    gcs.wait_statustext("unknown parameter")
+    # still flying its services and its lockstep
+    assert gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 148).result == 0
+    gcs.wait("AUTOPILOT_VERSION", timeout_s=3.0, what="AUTOPILOT_VERSION after bad input")
+    t0 = gcs.wait("SYSTEM_TIME", timeout_s=3.0, what="FCU time").time_boot_ms
+    t1 = gcs.wait("SYSTEM_TIME", lambda m: m.time_boot_ms > t0, timeout_s=3.0, what="time on")
+    assert t1.time_boot_ms > t0
+    assert sitl.process.poll() is None
