@@ -283,10 +283,25 @@ def test_parameters_list_get_set_refuse(gcs: GroundStation) -> None:
     assert int.from_bytes(__import__("struct").pack("<f", echo.param_value), "little") == 1
 
 
-def test_ctrl_type_refused_in_flight(gcs: GroundStation) -> None:
+def test_in_flight_telemetry_and_ctrl_type_refused(gcs: GroundStation) -> None:
     assert gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
     assert gcs.command(mavlink2.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 6), 2.0).result == 0
     wait_altitude(gcs, 2.0, 0.1, timeout_s=30.0)
+    # in flight the FESO estimate is streamed, and the health MAVSDK checks is reported
+    estimate = gcs.wait(
+        "DEBUG_FLOAT_ARRAY",
+        lambda m: m.name == "FESO_DIST",
+        timeout_s=3.0,
+        what="the FESO disturbance estimate",
+    )
+    assert all(math.isfinite(v) for v in estimate.data[:3]), estimate.data[:3]
+    status = gcs.wait("SYS_STATUS", timeout_s=3.0, what="SYS_STATUS")
+    needed = (
+        mavlink2.MAV_SYS_STATUS_SENSOR_3D_GYRO
+        | mavlink2.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+        | mavlink2.MAV_SYS_STATUS_SENSOR_GPS
+    )
+    assert status.onboard_control_sensors_health & needed == needed
     echo = gcs.param_set("CTRL_TYPE", 2, mavlink2.MAV_PARAM_TYPE_INT32)
     assert int.from_bytes(__import__("struct").pack("<f", echo.param_value), "little") == 0
     gcs.wait("STATUSTEXT", lambda m: "on the ground" in m.text, timeout_s=3.0, what="refusal text")
