@@ -20,13 +20,7 @@ from fcu.fcu_params import FcuParams, controller_type
 from sim_bridge.geodesy import LocalTangentPlane
 from sim_bridge.mavlink_link import LOOPBACK, PortInUseError, UdpLink, bind_udp
 from sim_bridge.params import with_params
-from sim_bridge.ports import (
-    API_BIND_BASE,
-    GCS_BIND_BASE,
-    GCS_REMOTE_DEFAULT,
-    HIL_BASE_PORT,
-    default_api_port,
-)
+from sim_bridge.ports import instance_ports
 from sim_bridge.stop_signal import stop_on_signals
 
 EXIT_BAD_INPUT = 2
@@ -38,12 +32,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sysid", type=int, default=None, help="system id (default 1+instance)")
     p.add_argument("--rate", type=float, default=400.0, help="control rate in Hz (= sim rate)")
     p.add_argument("--controller", choices=CONTROLLERS, default="feso")
-    p.add_argument("--gcs-port", type=int, default=GCS_REMOTE_DEFAULT)
+    p.add_argument("--gcs-port", type=int, default=None, help="default 14550")
     p.add_argument("--api-port", type=int, default=None, help="default 14540+instance")
     p.add_argument("--sim-port", type=int, default=None, help="default 4560+instance")
     p.add_argument("--bind", default=LOOPBACK, help="address to bind (default 127.0.0.1)")
-    p.add_argument("--gcs-bind-port", type=int, default=None, help=argparse.SUPPRESS)
-    p.add_argument("--api-bind-port", type=int, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--gcs-bind-port", type=int, default=None, help="default 18570+instance")
+    p.add_argument("--api-bind-port", type=int, default=None, help="default 14580+instance")
     return p
 
 
@@ -66,15 +60,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"system id {system_id} is outside 1..255")
         if not (math.isfinite(args.rate) and 10.0 <= args.rate <= 2000.0):
             raise ValueError(f"rate must be between 10 and 2000 Hz, got {args.rate:g}")
-        gcs_remote = _check_port(args.gcs_port, "--gcs-port")
-        api_remote = _check_port(
-            args.api_port if args.api_port is not None else default_api_port(i), "--api-port"
-        )
-        sim_port = _check_port(
-            args.sim_port if args.sim_port is not None else HIL_BASE_PORT + i, "--sim-port"
-        )
-        gcs_bind = args.gcs_bind_port if args.gcs_bind_port is not None else GCS_BIND_BASE + i
-        api_bind = args.api_bind_port if args.api_bind_port is not None else API_BIND_BASE + i
+        defaults = instance_ports(i)
+
+        def chosen(value: int | None, default: int, flag: str) -> int:
+            return _check_port(default if value is None else value, flag)
+
+        gcs_remote = chosen(args.gcs_port, defaults.gcs_remote, "--gcs-port")
+        api_remote = chosen(args.api_port, defaults.api_remote, "--api-port")
+        sim_port = chosen(args.sim_port, defaults.sim, "--sim-port")
+        gcs_bind = chosen(args.gcs_bind_port, defaults.gcs_bind, "--gcs-bind-port")
+        api_bind = chosen(args.api_bind_port, defaults.api_bind, "--api-bind-port")
         gcs_sock = bind_udp(args.bind, gcs_bind, "FCU GCS link")
         sockets.append(gcs_sock)
         api_sock = bind_udp(args.bind, api_bind, "FCU API link")

@@ -10,6 +10,7 @@ import json
 import math
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 from fcu.controllers import CONTROLLERS
@@ -18,7 +19,7 @@ from fcu.simulation import SimulationConfig, SimulationReport, simulate
 from fcu.trajectory import TrajectoryError, resolve_trajectory
 from sim_bridge.app import parse_speed
 from sim_bridge.gust_profile import GustProfileError, resolve_gust_profile
-from sim_bridge.ports import API_BIND_BASE, GCS_BIND_BASE, HIL_BASE_PORT, default_api_port
+from sim_bridge.ports import VehiclePorts, instance_ports
 
 DEFAULT_GUSTS = "S2_moderate"
 EXIT_BAD_INPUT = 2
@@ -133,7 +134,7 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:
     run.add_argument(
         "--duration", type=_positive_float, default=None, help="simulated seconds, then stop"
     )
-    run.add_argument("--gcs-port", type=_port, default=14550, help="GCS link sends to this port")
+    run.add_argument("--gcs-port", type=_port, default=None, help="GCS link sends here (14550)")
     run.add_argument("--api-port", type=_port, default=None, help="API link sends here")
     run.add_argument("--sysid", type=_sysid, default=None, help="system id (default 1+instance)")
     run.add_argument("--sim-port", type=_port, default=None, help="HIL port (4560+instance)")
@@ -201,51 +202,70 @@ def run_simulate(args: argparse.Namespace) -> int:
     return EXIT_DIVERGED if report.diverged else 0
 
 
-def run_sitl_command(args: argparse.Namespace) -> int:
-    try:
-        resolve_gust_profile(args.gusts)  # refuse a bad profile before starting anything
-    except GustProfileError as exc:
-        raise CliError(str(exc)) from None
+@dataclass(frozen=True, slots=True)
+class LaunchPlan:
+    """The two child command lines of ``mars-sitl run`` and the banner it prints."""
+
+    ports: VehiclePorts
+    sysid: int
+    sim_args: tuple[str, ...]
+    fcu_args: tuple[str, ...]
+    banner: str
+
+
+def launch_plan(args: argparse.Namespace) -> LaunchPlan:
+    """Ports from ``--instance`` unless given one by one; the children get them explicitly."""
     i = args.instance
+    defaults = instance_ports(i)
+    ports = VehiclePorts(
+        sim=args.sim_port if args.sim_port is not None else defaults.sim,
+        gcs_bind=args.gcs_bind_port if args.gcs_bind_port is not None else defaults.gcs_bind,
+        gcs_remote=args.gcs_port if args.gcs_port is not None else defaults.gcs_remote,
+        api_bind=args.api_bind_port if args.api_bind_port is not None else defaults.api_bind,
+        api_remote=args.api_port if args.api_port is not None else defaults.api_remote,
+    )
     sysid = args.sysid if args.sysid is not None else 1 + i
-    sim_port = args.sim_port if args.sim_port is not None else HIL_BASE_PORT + i
-    gcs_bind = args.gcs_bind_port if args.gcs_bind_port is not None else GCS_BIND_BASE + i
-    api_bind = args.api_bind_port if args.api_bind_port is not None else API_BIND_BASE + i
-    api_port = args.api_port if args.api_port is not None else default_api_port(i)
     speed = "max" if args.speed is None else f"{args.speed:g}"
     sim_args = [
-        f"--instance={i}",
         f"--sysid={sysid}",
         f"--speed={speed}",
         f"--rate={args.rate:g}",
         f"--gusts={args.gusts}",
         f"--seed={args.seed}",
-        f"--port={sim_port}",
+        f"--port={ports.sim}",
     ]
     if args.truth_csv is not None:
         sim_args.append(f"--truth-csv={args.truth_csv}")
     if args.duration is not None:
         sim_args.append(f"--max-steps={round(args.duration * args.rate)}")
-    fcu_args = [
-        f"--instance={i}",
+    fcu_args = (
         f"--sysid={sysid}",
         f"--rate={args.rate:g}",
         f"--controller={args.controller}",
-        f"--gcs-port={args.gcs_port}",
-        f"--api-port={api_port}",
-        f"--sim-port={sim_port}",
-        f"--gcs-bind-port={gcs_bind}",
-        f"--api-bind-port={api_bind}",
-    ]
+        f"--sim-port={ports.sim}",
+        f"--gcs-bind-port={ports.gcs_bind}",
+        f"--gcs-port={ports.gcs_remote}",
+        f"--api-bind-port={ports.api_bind}",
+        f"--api-port={ports.api_remote}",
+    )
     banner = (
         f"mars-sitl: vehicle {sysid} (instance {i}), {args.controller}, speed {speed},"
         f" {args.rate:g} Hz\n"
-        f"  GCS link  udp 127.0.0.1:{gcs_bind} -> 127.0.0.1:{args.gcs_port}\n"
-        f"  API link  udp 127.0.0.1:{api_bind} -> 127.0.0.1:{api_port}\n"
-        f"  simulator udp 127.0.0.1:{sim_port} (HIL lockstep)"
+        f"  GCS link  udp 127.0.0.1:{ports.gcs_bind} -> 127.0.0.1:{ports.gcs_remote}\n"
+        f"  API link  udp 127.0.0.1:{ports.api_bind} -> 127.0.0.1:{ports.api_remote}\n"
+        f"  simulator udp 127.0.0.1:{ports.sim} (HIL lockstep)"
     )
+    return LaunchPlan(ports, sysid, tuple(sim_args), fcu_args, banner)
+
+
+def run_sitl_command(args: argparse.Namespace) -> int:
     try:
-        return run_sitl(sim_args, fcu_args, banner)
+        resolve_gust_profile(args.gusts)  # refuse a bad profile before starting anything
+    except GustProfileError as exc:
+        raise CliError(str(exc)) from None
+    plan = launch_plan(args)
+    try:
+        return run_sitl(plan.sim_args, plan.fcu_args, plan.banner)
     except LaunchError as exc:
         print(f"mars-sitl: {exc}", file=sys.stderr)
         return EXIT_LAUNCH_FAILED

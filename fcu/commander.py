@@ -87,15 +87,16 @@ class ArmCheck:
         return None
 
 
-def _finite(value: float) -> bool:
-    return math.isfinite(value)
-
-
-def yaw_ned_deg_to_enu_rad(yaw_deg: float) -> float | None:
-    """A MAVLink yaw in degrees (NED, from north clockwise) as ENU rad; NaN -> None."""
-    if not _finite(yaw_deg):
+def yaw_ned_rad_to_enu_rad(yaw_ned_rad: float) -> float | None:
+    """A MAVLink yaw in rad (NED, from north clockwise) as ENU rad; NaN -> None ("current")."""
+    if not math.isfinite(yaw_ned_rad):
         return None
-    return euler_ned_frd_to_enu_flu((0.0, 0.0, math.radians(yaw_deg)))[2]
+    return euler_ned_frd_to_enu_flu((0.0, 0.0, yaw_ned_rad))[2]
+
+
+def yaw_ned_deg_to_enu_rad(yaw_ned_deg: float) -> float | None:
+    """The same for a yaw in degrees (NAV_TAKEOFF's param4)."""
+    return yaw_ned_rad_to_enu_rad(math.radians(yaw_ned_deg))
 
 
 class Commander:
@@ -174,13 +175,15 @@ class Commander:
     # ---- flight -------------------------------------------------------------------------
 
     def _takeoff(self, t_s: float, nav: VehicleState, req: CommandRequest) -> CommandOutcome:
+        if not self.armed:
+            return CommandOutcome(TEMPORARILY_REJECTED, "takeoff refused: disarmed")
         altitude = req.params[6]
-        if _finite(altitude) and altitude <= 0.0:
+        if math.isfinite(altitude) and altitude <= 0.0:
             return CommandOutcome(DENIED, f"takeoff refused: altitude {altitude:g} m <= 0")
         refusal = self.navigator.takeoff(
             t_s,
             nav,
-            altitude if _finite(altitude) else None,
+            altitude if math.isfinite(altitude) else None,
             yaw_ned_deg_to_enu_rad(req.params[3]),
             armed=self.armed,
         )
@@ -200,23 +203,26 @@ class Commander:
         if count == 0:
             return CommandOutcome(DENIED, "mission start refused: no mission uploaded")
         first = req.params[0]
-        if _finite(first) and first != -1.0:
-            if first != int(first) or not 0 <= first < count:
-                return CommandOutcome(
-                    DENIED, f"mission start refused: first item {first:g} not in 0..{count - 1}"
-                )
-            self._set_current(int(first))
+        use_first = math.isfinite(first) and first != -1.0
+        if use_first and (first != int(first) or not 0 <= first < count):
+            return CommandOutcome(
+                DENIED, f"mission start refused: first item {first:g} not in 0..{count - 1}"
+            )
         # PX4 arms on MISSION_START (§2.4) so that one command starts a flight
         refusal = self.arm()
         if refusal:
             return CommandOutcome(DENIED, refusal)
+        if use_first:
+            refusal = self._set_current(int(first))
+            if refusal:
+                return CommandOutcome(DENIED, refusal)
         return _from_refusal(
             self.navigator.request_mode(t_s, nav, FlightMode.MISSION, armed=self.armed)
         )
 
     def _set_mode(self, t_s: float, nav: VehicleState, req: CommandRequest) -> CommandOutcome:
         base, main, sub = req.params[0], req.params[1], req.params[2]
-        if not (_finite(base) and int(base) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
+        if not (math.isfinite(base) and int(base) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
             return CommandOutcome(
                 UNSUPPORTED, "set mode refused: only custom modes (PX4 layout) are supported"
             )
@@ -230,17 +236,24 @@ class Commander:
     def _set_mission_current(
         self, t_s: float, nav: VehicleState, req: CommandRequest
     ) -> CommandOutcome:
+        """p1 the item (-1 keeps it), p2 = 1 resets jump counters and a completed mission.
+
+        common.xml: an out-of-range item (also: no mission at all) is ``FAILED``.
+        """
         del t_s, nav
         seq, reset = req.params[0], req.params[1]
         count = len(self.missions.mission)
-        if reset == 1.0:
-            seq = 0.0
-        if not _finite(seq) or seq == -1.0:
-            return CommandOutcome(ACCEPTED)
-        if seq != int(seq) or not 0 <= seq < count:
+        if count == 0:
+            return CommandOutcome(FAILED, "mission set current refused: no mission uploaded")
+        keep = not math.isfinite(seq) or seq == -1.0
+        if not keep and (seq != int(seq) or not 0 <= seq < count):
             return CommandOutcome(
-                DENIED, f"mission set current refused: seq {seq:g} not in 0..{count - 1}"
+                FAILED, f"mission set current refused: seq {seq:g} not in 0..{count - 1}"
             )
+        if reset == 1.0:
+            self.navigator.reset_mission_progress()
+        if keep:
+            return CommandOutcome(ACCEPTED)
         return _from_refusal(self._set_current(int(seq)))
 
     def _set_current(self, seq: int) -> str | None:
@@ -250,14 +263,14 @@ class Commander:
         return refusal
 
     def _reposition(self, t_s: float, nav: VehicleState, req: CommandRequest) -> CommandOutcome:
+        if not self.armed:
+            return CommandOutcome(TEMPORARILY_REJECTED, "reposition refused: disarmed")
         target = self._position_target(nav, req)
         if isinstance(target, str):
             return CommandOutcome(DENIED, target)
         # DO_REPOSITION's yaw is in radians (PX4 and MAVSDK), NED like every wire angle
-        yaw_ned_rad = req.params[3]
-        yaw_ned_deg = math.degrees(yaw_ned_rad) if _finite(yaw_ned_rad) else math.nan
         refusal = self.navigator.goto(
-            t_s, nav, target, yaw_ned_deg_to_enu_rad(yaw_ned_deg), armed=self.armed
+            t_s, nav, target, yaw_ned_rad_to_enu_rad(req.params[3]), armed=self.armed
         )
         return _from_refusal(refusal)
 
@@ -272,7 +285,7 @@ class Commander:
             keep_xy = p5 == 0 and p6 == 0
             lat, lon = p5 / DEGE7_PER_DEG, p6 / DEGE7_PER_DEG
         else:
-            keep_xy = not (_finite(p5) and _finite(p6))
+            keep_xy = not (math.isfinite(p5) and math.isfinite(p6))
             lat, lon = p5, p6
         if keep_xy:
             east, north = here[0], here[1]
@@ -281,7 +294,7 @@ class Commander:
                 east, north, _ = self.ltp.to_enu(GeoPoint(lat, lon, self.ltp.home.alt_m))
             except ValueError as exc:
                 return f"reposition refused: {exc}"
-        if not _finite(alt):
+        if not math.isfinite(alt):
             up = here[2]
         elif frame in _GLOBAL_RELATIVE_FRAMES:
             up = alt
@@ -295,20 +308,23 @@ class Commander:
         self, t_s: float, nav: VehicleState, req: CommandRequest
     ) -> CommandOutcome:
         del t_s, nav
+        # the scheduler checks the id and the interval (NaN, negative ...) and answers
         message_id, interval_us = req.params[0], req.params[1]
-        if not (_finite(message_id) and message_id == int(message_id)):
-            return CommandOutcome(DENIED, f"message interval refused: id {message_id!r}")
-        if not _finite(interval_us):
+        result = self.streams.set_interval(message_id, interval_us)
+        if result != DENIED:
+            return CommandOutcome(result)
+        if not math.isfinite(interval_us):
             return CommandOutcome(DENIED, "message interval refused: interval is not a number")
-        result = self.streams.set_interval(int(message_id), int(interval_us))
-        return CommandOutcome(result)
+        return CommandOutcome(
+            DENIED, f"message interval refused: {interval_us:g} us for message {message_id:g}"
+        )
 
     def _request_message(
         self, t_s: float, nav: VehicleState, req: CommandRequest
     ) -> CommandOutcome:
         del t_s, nav
         message_id = req.params[0]
-        if not (_finite(message_id) and message_id == int(message_id)):
+        if not (math.isfinite(message_id) and message_id == int(message_id)):
             return CommandOutcome(DENIED, f"request message refused: id {message_id!r}")
         wanted = int(message_id)
         if wanted in (AUTOPILOT_VERSION_ID, HOME_POSITION_ID, HEARTBEAT_ID) or (
@@ -329,8 +345,8 @@ class Commander:
 
 
 def _from_refusal(refusal: str | None) -> CommandOutcome:
+    """A navigator answer: None is ACCEPTED; a refusal is DENIED (the states a vehicle leaves
+    by itself, disarmed, are checked here first and answered TEMPORARILY_REJECTED)."""
     if refusal is None:
         return CommandOutcome(ACCEPTED)
-    # a state the vehicle may leave by itself (disarmed, busy) is temporary; the rest is denied
-    temporary = "disarmed" in refusal or "busy" in refusal
-    return CommandOutcome(TEMPORARILY_REJECTED if temporary else DENIED, refusal)
+    return CommandOutcome(DENIED, refusal)

@@ -25,6 +25,8 @@ class LinkWatch:
     def seen(self, now_s: float) -> bool:
         """Record a message; True if this ends an outage (the link is regained)."""
         regained = self.lost
+        if self.last_seen_s is not None and now_s < self.last_seen_s:
+            return False  # a clock that went back must not shorten the next timeout
         self.last_seen_s = now_s
         self.lost = False
         return regained

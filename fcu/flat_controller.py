@@ -179,11 +179,13 @@ class FlatController:
             + ref.acc_enu_mps2[2]
         )
         tilt = math.cos(theta) * math.cos(phi)
-        thrust_cmd, _ = _clamp(tau_z + g, veh.u1_min_mps2 * tilt, veh.u1_max_mps2 * tilt)
+        thrust_cmd, sat_cmd = _clamp(tau_z + g, veh.u1_min_mps2 * tilt, veh.u1_max_mps2 * tilt)
         pre = self.prefilter
         thrust, thrust_dot = pre.thrust, pre.thrust_dot
         thrust_ddot = pre.second_derivative(thrust_cmd)
-        u1, sat1 = _clamp(thrust / tilt, veh.u1_min_mps2, veh.u1_max_mps2)
+        u1, sat_out = _clamp(thrust / tilt, veh.u1_min_mps2, veh.u1_max_mps2)
+        # the demand is limited before the prefilter, so its output alone never shows it
+        sat1 = sat_cmd or sat_out
         thrust = max(u1 * tilt, THRUST_FLOOR_MPS2)  # what the rotors really give, vertically
         self.obs_z.predict(thrust - g)
         pre.advance(thrust_cmd)

@@ -37,6 +37,12 @@ class Child:
     errors: list[str] = field(default_factory=list)
     ready: threading.Event = field(default_factory=threading.Event)
     echo: bool = False
+    pumps: list[threading.Thread] = field(default_factory=list)
+
+    def drain(self, timeout_s: float = 2.0) -> None:
+        """Wait until the child's output is read to the end (it has exited)."""
+        for pump in self.pumps:
+            pump.join(timeout_s)
 
     def pump(self) -> None:
         assert self.process.stdout is not None
@@ -75,8 +81,10 @@ def start_child(name: str, module: str, args: Sequence[str]) -> Child:
         env=env,
     )
     child = Child(name, process)
-    threading.Thread(target=child.pump, daemon=True).start()
-    threading.Thread(target=child.pump_errors, daemon=True).start()
+    for target in (child.pump, child.pump_errors):
+        thread = threading.Thread(target=target, daemon=True)
+        thread.start()
+        child.pumps.append(thread)
     return child
 
 
@@ -84,7 +92,7 @@ def wait_ready(child: Child, timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     while not child.ready.wait(_POLL_S):
         if child.process.poll() is not None:
-            time.sleep(0.1)  # let the stderr pump catch the last sentence
+            child.drain()  # its last sentence may still be in the pipe
             raise LaunchError(child.error_sentence())
         if time.monotonic() > deadline:
             raise LaunchError(f"the {child.name} was not ready within {timeout_s:g} s")
@@ -98,7 +106,10 @@ def stop_child(child: Child) -> int | None:
             process.wait(STOP_TIMEOUT_S)
         except subprocess.TimeoutExpired:
             process.kill()
-            process.wait(STOP_TIMEOUT_S)
+            try:
+                process.wait(STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                return None  # unkillable (stuck in the kernel): nothing more we can do
     return process.returncode
 
 
@@ -130,8 +141,10 @@ def run_sitl(sim_args: Sequence[str], fcu_args: Sequence[str], banner: str) -> i
             if sim.process.poll() is not None:
                 if sim.process.returncode == 0:
                     return 0  # --duration reached: the simulator finished its steps
+                sim.drain()
                 raise LaunchError(f"the simulator died: {sim.error_sentence()}")
             if fcu.process.poll() is not None:
+                fcu.drain()
                 raise LaunchError(f"the FCU died: {fcu.error_sentence()}")
             time.sleep(_POLL_S)
         return 0

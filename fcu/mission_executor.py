@@ -220,6 +220,13 @@ class MissionExecutor:
         self._phase = _Phase.IDLE
         self._plan = None
 
+    def reset_progress(self) -> None:
+        """Fresh jump counters, and a completed mission becomes flyable again (current kept)."""
+        self._jumps_done.clear()
+        self.finished = False
+        if self._phase is _Phase.DONE:
+            self._phase = _Phase.IDLE
+
     def set_current(self, seq: int) -> None:
         """Make ``seq`` the current item; a running mission turns to it at the next step."""
         if not 0 <= seq < len(self.items):

@@ -157,6 +157,11 @@ class Navigator:
         self._executor.set_current(seq)
         return None
 
+    def reset_mission_progress(self) -> None:
+        """DO_SET_MISSION_CURRENT's reset: fresh jump counters, a completed mission re-armed."""
+        if self._executor is not None:
+            self._executor.reset_progress()
+
     def request_mode(
         self, t_s: float, nav: VehicleState, mode: FlightMode, *, armed: bool
     ) -> str | None:

@@ -20,7 +20,7 @@ from sim_bridge.gust_profile import GustProfileError, resolve_gust_profile
 from sim_bridge.hil_server import SIM_COMPONENT_ID, HilServer
 from sim_bridge.mavlink_link import LOOPBACK, PortInUseError, UdpLink, bind_udp
 from sim_bridge.param_server import ParameterServer
-from sim_bridge.ports import HIL_BASE_PORT
+from sim_bridge.ports import instance_ports
 from sim_bridge.sim_core import SimCore
 from sim_bridge.sim_params import SimParams
 from sim_bridge.stop_signal import stop_on_signals
@@ -68,7 +68,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.seed < 0:
             raise ValueError(f"the seed must be >= 0, got {args.seed}")
         profile = resolve_gust_profile(args.gusts)
-        port = args.port if args.port is not None else HIL_BASE_PORT + args.instance
+        port = args.port if args.port is not None else instance_ports(args.instance).sim
         sock = bind_udp(args.bind, port, "simulator HIL")
     except (GustProfileError, PortInUseError, ValueError) as exc:
         print(f"sim_bridge: {exc}", file=sys.stderr)

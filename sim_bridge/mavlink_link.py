@@ -177,7 +177,6 @@ class Router:
 
     def __init__(self) -> None:
         self._seen: dict[tuple[int, int], UdpLink] = {}
-        self.forwarded = 0
 
     def learn(self, msg: mavlink2.MAVLink_message, link: UdpLink) -> None:
         self._seen[(msg.get_srcSystem(), msg.get_srcComponent())] = link

@@ -50,17 +50,17 @@ def handle_param_message(server: ParameterServer, msg: mavlink2.MAVLink_message)
     sentence the caller reports by STATUSTEXT (§2.9).
     """
     kind = msg.get_type()
+    if kind not in PARAM_MESSAGES:
+        raise ValueError(f"not a parameter message: {kind}")
     if kind == "PARAM_REQUEST_LIST":
         return ParamReply(tuple(param_value_message(v) for v in server.list_all()))
     name = param_name(msg.param_id)
     if kind == "PARAM_REQUEST_READ":
         value = server.read(name, msg.param_index)
         if value is None:
-            what = name if msg.param_index < 0 else f"index {msg.param_index}"
+            what = repr(name) if msg.param_index < 0 else f"index {msg.param_index}"
             return ParamReply((), f"unknown parameter {what}")
         return ParamReply((param_value_message(value),))
-    if kind == "PARAM_SET":
-        outcome = server.set(name, msg.param_value, msg.param_type)
-        messages = () if outcome.echo is None else (param_value_message(outcome.echo),)
-        return ParamReply(messages, outcome.refusal, None if outcome.refusal else name)
-    raise ValueError(f"not a parameter message: {kind}")
+    outcome = server.set(name, msg.param_value, msg.param_type)  # PARAM_SET
+    messages = () if outcome.echo is None else (param_value_message(outcome.echo),)
+    return ParamReply(messages, outcome.refusal, None if outcome.refusal else name)

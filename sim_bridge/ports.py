@@ -1,9 +1,11 @@
 """The UDP ports of one SITL vehicle (ARCHITECTURE.md, as PX4 SITL, mavlink-protocol.md §1.2).
 
-Instance ``i`` shifts every port by ``i`` (the API remote is capped at 14549 as in PX4).
+Instance ``i`` shifts every port by ``i``; the API remote is capped at 14549 as in PX4.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 HIL_BASE_PORT = 4560  # simulator binds 4560+i; the FCU sends to it
 GCS_BIND_BASE = 18570  # FCU GCS link binds 18570+i ...
@@ -13,6 +15,23 @@ API_REMOTE_BASE = 14540  # ... and sends to 14540+i
 API_REMOTE_MAX = 14549
 
 
-def default_api_port(instance: int) -> int:
-    """Where the API link sends for ``instance``."""
-    return min(API_REMOTE_BASE + instance, API_REMOTE_MAX)
+@dataclass(frozen=True, slots=True)
+class VehiclePorts:
+    """Every port of one vehicle."""
+
+    sim: int
+    gcs_bind: int
+    gcs_remote: int
+    api_bind: int
+    api_remote: int
+
+
+def instance_ports(instance: int) -> VehiclePorts:
+    """The default ports of SITL instance ``instance``."""
+    return VehiclePorts(
+        sim=HIL_BASE_PORT + instance,
+        gcs_bind=GCS_BIND_BASE + instance,
+        gcs_remote=GCS_REMOTE_DEFAULT,
+        api_bind=API_BIND_BASE + instance,
+        api_remote=min(API_REMOTE_BASE + instance, API_REMOTE_MAX),
+    )
