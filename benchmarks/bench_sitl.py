@@ -3,11 +3,11 @@
 1. Baseline: two processes exchange the frames of one lockstep step (ODOMETRY +
    HIL_STATE_QUATERNION + HIL_SENSOR one way, HIL_ACTUATOR_CONTROLS back) with pymavlink's codec
    and nothing else, 8000 times: the ceiling any lockstep SITL in Python has on this machine.
-2. ``mars-sitl run --speed max``: a ~60 s mission (take-off, a 10 m square with holds, land) in
-   gusts S2, flown through the GCS link; the figure is the simulator's real-time factor from
-   lift-off to the last step (logging does not exist yet, so it is off).
-3. ``mars-sitl run --speed 1``: 20 s including a take-off; the figure is simulated over wall
-   time, which should be 1 within 1 %.
+2. ``mars-sitl run --speed max``: a mission of about 75 s (take-off, a 10 m square with 1 s
+   holds, land) in gusts S2, flown through the GCS link; the figure is the simulator's
+   real-time factor from lift-off to the last step (logging does not exist yet, so it is off).
+3. ``mars-sitl run --speed 1`` and ``--speed 2``: 20 s including a take-off; the figure is
+   simulated over wall time, which should be the speed within 1 %.
 
 Run: ``python benchmarks/bench_sitl.py``. Prints one line per figure.
 """
@@ -135,11 +135,15 @@ def main() -> None:
     print(f"baseline ping-pong (pymavlink codec, 2 processes): {baseline:.2f}x real time")
     line, rtf = sitl_flight("max", None)
     print(
-        f"mars-sitl run --speed max, 60 s mission in gusts S2: {line} "
+        f"mars-sitl run --speed max, 10 m square mission in gusts S2: {line} "
         f"({rtf / baseline:.0%} of the baseline); target >= 5x"
     )
-    line, rtf = sitl_flight("1", 20.0)
-    print(f"mars-sitl run --speed 1, 20 s: {rtf:.4f}x real time (error {abs(rtf - 1):.2%})")
+    for speed, seconds in ((1.0, 20.0), (2.0, 20.0)):
+        line, rtf = sitl_flight(f"{speed:g}", seconds)
+        print(
+            f"mars-sitl run --speed {speed:g}, {seconds:g} s simulated: {rtf:.4f}x real time"
+            f" (error {abs(rtf / speed - 1):.2%})"
+        )
 
 
 if __name__ == "__main__":
