@@ -3,10 +3,12 @@
 1. Baseline: two processes exchange the frames of one lockstep step (ODOMETRY +
    HIL_STATE_QUATERNION + HIL_SENSOR one way, HIL_ACTUATOR_CONTROLS back) with pymavlink's codec
    and nothing else, 8000 times: the ceiling any lockstep SITL in Python has on this machine.
-2. ``mars-sitl run --speed max``: a mission of about 75 s (take-off, a 10 m square with 1 s
-   holds, land) in gusts S2, flown through the GCS link; the figure is the simulator's
-   real-time factor from lift-off to the last step (logging does not exist yet, so it is off).
-3. ``mars-sitl run --speed 1`` and ``--speed 2``: 20 s including a take-off; the figure is
+2. ``mars-sitl run --speed max --no-log``: a mission of about 75 s (take-off, a 10 m square
+   with 1 s holds, land) in gusts S2, flown through the GCS link; the figure is the
+   simulator's real-time factor from lift-off to the last step.
+3. The same mission with the MCAP log on and off, alternately: the step time the log adds
+   (issue target: at most 30 %).
+4. ``mars-sitl run --speed 1`` and ``--speed 2``: 20 s including a take-off; the figure is
    simulated over wall time, which should be the speed within 1 %.
 
 Run: ``python benchmarks/bench_sitl.py``. Prints one line per figure.
@@ -17,7 +19,9 @@ from __future__ import annotations
 import multiprocessing as mp
 import re
 import socket
+import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -101,9 +105,13 @@ def minute_mission() -> list[dict[str, float]]:
     ]
 
 
-def sitl_flight(speed: str, duration_s: float | None) -> tuple[str, float]:
+def sitl_flight(
+    speed: str, duration_s: float | None, log_dir: Path | None = None
+) -> tuple[str, float]:
     extra = () if duration_s is None else (f"--duration={duration_s:g}",)
-    with running_sitl(speed=speed, gusts="S2_moderate", seed=1, extra=extra) as sitl:
+    with running_sitl(
+        speed=speed, gusts="S2_moderate", seed=1, extra=extra, log_dir=log_dir
+    ) as sitl:
         gcs = GroundStation(sitl)
         gcs.wait_heartbeat()
         if gcs.upload_mission(minute_mission()) != mavlink2.MAV_MISSION_ACCEPTED:
@@ -135,8 +143,21 @@ def main() -> None:
     print(f"baseline ping-pong (pymavlink codec, 2 processes): {baseline:.2f}x real time")
     line, rtf = sitl_flight("max", None)
     print(
-        f"mars-sitl run --speed max, 10 m square mission in gusts S2: {line} "
+        f"mars-sitl run --speed max, 10 m square mission in gusts S2, no log: {line} "
         f"({rtf / baseline:.0%} of the baseline); target >= 5x"
+    )
+    # logging on and off alternately, twice each, so that machine noise hits both alike
+    with tempfile.TemporaryDirectory() as scratch:
+        off, on = [], []
+        for _ in range(3):
+            on.append(sitl_flight("max", None, Path(scratch))[1])
+            off.append(sitl_flight("max", None)[1])
+    on_rtf, off_rtf = statistics.median(on), statistics.median(off)
+    step_off_us, step_on_us = 1e6 / (RATE_HZ * off_rtf), 1e6 / (RATE_HZ * on_rtf)
+    print(
+        f"logging: {on_rtf:.2f}x real time with the MCAP log, {off_rtf:.2f}x without"
+        f" (median of 3 each, alternating): step {step_on_us:.0f} us vs {step_off_us:.0f} us,"
+        f" logging costs {step_on_us / step_off_us - 1:.0%} of the step; target <= 30 %"
     )
     for speed, seconds in ((1.0, 20.0), (2.0, 20.0)):
         line, rtf = sitl_flight(f"{speed:g}", seconds)

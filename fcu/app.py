@@ -9,16 +9,24 @@ one sentence on stderr, exit code 2.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import math
 import socket
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from fcu.controllers import CONTROLLERS
 from fcu.fcu_node import AUTOPILOT_COMPONENT_ID, FcuLinks, FcuNode
 from fcu.fcu_params import FcuParams, controller_type
+from fcu.flight_log import FlightLog
+from logs.recorder import Recorder
+from logs.run_metadata import run_metadata
+from sim_bridge.gc_tuning import settle_after_startup
 from sim_bridge.geodesy import LocalTangentPlane
+from sim_bridge.gust_profile import GustProfileError, resolve_gust_profile
 from sim_bridge.mavlink_link import LOOPBACK, PortInUseError, UdpLink, bind_udp
+from sim_bridge.param_server import MAV_PARAM_TYPE_INT32, decode_bytewise
 from sim_bridge.params import with_params
 from sim_bridge.ports import instance_ports
 from sim_bridge.stop_signal import stop_on_signals
@@ -38,6 +46,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bind", default=LOOPBACK, help="address to bind (default 127.0.0.1)")
     p.add_argument("--gcs-bind-port", type=int, default=None, help="default 18570+instance")
     p.add_argument("--api-bind-port", type=int, default=None, help="default 14580+instance")
+    p.add_argument("--log", type=Path, default=None, help="write the onboard MCAP log here")
+    p.add_argument("--seed", type=int, default=0, help="the run's seed (log metadata)")
+    p.add_argument("--gusts", default="calm", help="the run's gust profile (log attachment)")
+    p.add_argument("--speed", default="1", help="the run's speed (log metadata)")
     return p
 
 
@@ -98,19 +110,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         api=link("api", api_sock, (LOOPBACK, api_remote)),
     )
     fcu_params = with_params(FcuParams(), {"CTRL_TYPE": controller_type(args.controller)})
+    flight_log = None
+    if args.log is not None:
+        try:
+            flight_log = open_flight_log(args, system_id, links)
+        except (OSError, GustProfileError) as exc:
+            for each in links.all():
+                each.close()
+            print(f"fcu: cannot write the log {args.log}: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     node = FcuNode(
         links,
         system_id=system_id,
         rate_hz=args.rate,
         fcu_params=fcu_params,
         ltp=LocalTangentPlane(),
+        flight_log=flight_log,
     )
+    if flight_log is not None:
+        flight_log.attach("parameters.params", parameter_file(node, system_id), "text/plain")
     print(
         f"fcu: system {system_id}; GCS link udp {args.bind}:{links.gcs.local_port} -> {gcs_remote};"
         f" API link udp {args.bind}:{links.api.local_port} -> {api_remote};"
         f" simulator udp {sim_host}:{sim_port}",
         flush=True,
     )
+    settle_after_startup()
     print("ready", flush=True)
     counters = node.run(stop_requested)
     print(
@@ -120,4 +145,43 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     for each in links.all():
         each.close()
+    if flight_log is not None:
+        flight_log.attach("parameters-final.params", parameter_file(node, system_id), "text/plain")
+        flight_log.close()
+        print(f"fcu: log {args.log}", flush=True)
     return 0
+
+
+def open_flight_log(args: argparse.Namespace, system_id: int, links: FcuLinks) -> FlightLog:
+    """The run's MCAP file with its metadata and the gust profile attached."""
+    profile = resolve_gust_profile(args.gusts)
+    config = {
+        "recorded_by": "fcu",
+        "system_id": str(system_id),
+        "controller": args.controller,
+        "rate_hz": f"{args.rate:g}",
+        "dt_s": repr(1.0 / args.rate),
+        "seed": str(args.seed),
+        "speed": args.speed,
+        "gusts": args.gusts,
+        "gust_profile_sha256": hashlib.sha256(profile.to_json().encode()).hexdigest(),
+    }
+    recorder = Recorder(args.log, metadata=run_metadata(config))
+    udp = {
+        name: f"{link.sock.getsockname()[0]}:{link.local_port}"
+        + (f"->{link.remote[0]}:{link.remote[1]}" if link.remote else "")
+        for name, link in (("gcs", links.gcs), ("api", links.api), ("hil", links.hil))
+    }
+    flight_log = FlightLog(recorder, udp_ports=udp)
+    flight_log.attach("gust_profile.json", profile.to_json().encode(), "application/json")
+    return flight_log
+
+
+def parameter_file(node: FcuNode, system_id: int) -> bytes:
+    """The parameter set as a QGroundControl ``.params`` file (§2.7)."""
+    lines = ["# Onboard parameters for vehicle " + str(system_id), "# sysid compid name value type"]
+    for value in node.params.list_all():
+        decoded = decode_bytewise(value.wire_value, value.param_type)
+        shown = f"{int(decoded)}" if value.param_type == MAV_PARAM_TYPE_INT32 else repr(decoded)
+        lines.append(f"{system_id}\t1\t{value.name}\t{shown}\t{value.param_type}")
+    return ("\n".join(lines) + "\n").encode()

@@ -11,14 +11,18 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from datetime import datetime
 from pathlib import Path
 
 from fcu.controllers import CONTROLLERS
+from fcu.flight_log import FlightLog
 from fcu.launcher import LaunchError, run_sitl
 from fcu.simulation import SimulationConfig, SimulationReport, simulate
 from fcu.trajectory import TrajectoryError, resolve_trajectory
+from logs.recorder import Recorder
+from logs.run_metadata import run_metadata
 from sim_bridge.app import parse_speed
-from sim_bridge.gust_profile import GustProfileError, resolve_gust_profile
+from sim_bridge.gust_profile import GustProfile, GustProfileError, resolve_gust_profile
 from sim_bridge.ports import VehiclePorts, instance_ports
 
 DEFAULT_GUSTS = "S2_moderate"
@@ -95,6 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
         "1 cm smooth navigation error",
     )
     sim.add_argument("--report", type=Path, default=None, help="also write the report as JSON")
+    add_log_arguments(sim)
     add_run_parser(sub)
     return parser
 
@@ -143,6 +148,25 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:
     run.add_argument(
         "--truth-csv", type=Path, default=None, help="simulator writes the ground truth here"
     )
+    add_log_arguments(run)
+
+
+def add_log_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--log-dir", type=Path, default=Path("runs"), help="MCAP logs go here (default runs/)"
+    )
+    parser.add_argument("--no-log", action="store_true", help="write no log (for benchmarks)")
+
+
+def new_log_path(log_dir: Path, kind: str, controller: str, seed: int) -> Path:
+    """A fresh file name in ``log_dir``: wall-clock start, what flew, the seed."""
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = f"{kind}-{stamp}-{controller}-seed{seed}"
+    for n in range(1, 1000):  # bounded: a thousand runs in one second is not a real case
+        path = log_dir / (base + ("" if n == 1 else f"-{n}") + ".mcap")
+        if not path.exists():
+            return path
+    raise CliError(f"too many logs named {base} in {log_dir}")
 
 
 def format_report(report: SimulationReport) -> str:
@@ -191,8 +215,19 @@ def run_simulate(args: argparse.Namespace) -> int:
         seed=seed,
         robust=args.robust,
     )
-    report = simulate(config)
+    flight_log = None
+    log_path = None
+    if not args.no_log:
+        log_path = new_log_path(args.log_dir, "simulate", args.controller, seed)
+        flight_log = open_simulate_log(log_path, config, profile)
+    try:
+        report = simulate(config, flight_log)
+    finally:
+        if flight_log is not None:
+            flight_log.close()
     print(format_report(report))
+    if log_path is not None:
+        print(f"  log               {log_path}")
     if args.report is not None:
         try:
             args.report.write_text(json.dumps(report.to_json(), indent=2, allow_nan=False) + "\n")
@@ -202,12 +237,34 @@ def run_simulate(args: argparse.Namespace) -> int:
     return EXIT_DIVERGED if report.diverged else 0
 
 
+def open_simulate_log(path: Path, config: SimulationConfig, profile: GustProfile) -> FlightLog:
+    """The in-process run's MCAP log, with its configuration and gust profile."""
+    run = {
+        "recorded_by": "simulate",
+        "controller": config.controller,
+        "rate_hz": f"{config.rate_hz:g}",
+        "dt_s": repr(1.0 / config.rate_hz),
+        "seed": str(config.seed),
+        "gusts": config.gust_profile_name,
+        "robust": str(config.robust).lower(),
+        "duration_s": f"{config.duration_s:g}",
+    }
+    try:
+        recorder = Recorder(path, metadata=run_metadata(run))
+    except OSError as exc:
+        raise CliError(f"cannot write the log {path}: {exc.strerror or exc}") from None
+    flight_log = FlightLog(recorder, udp_ports={})
+    flight_log.attach("gust_profile.json", profile.to_json().encode(), "application/json")
+    return flight_log
+
+
 @dataclass(frozen=True, slots=True)
 class LaunchPlan:
     """The two child command lines of ``mars-sitl run`` and the banner it prints."""
 
     ports: VehiclePorts
     sysid: int
+    log_path: Path | None
     sim_args: tuple[str, ...]
     fcu_args: tuple[str, ...]
     banner: str
@@ -238,7 +295,11 @@ def launch_plan(args: argparse.Namespace) -> LaunchPlan:
         sim_args.append(f"--truth-csv={args.truth_csv}")
     if args.duration is not None:
         sim_args.append(f"--max-steps={round(args.duration * args.rate)}")
-    fcu_args = (
+    log_path = None
+    if not args.no_log:
+        log_path = new_log_path(args.log_dir, "sitl", args.controller, args.seed)
+        sim_args.append("--send-truth")
+    fcu_args = [
         f"--sysid={sysid}",
         f"--rate={args.rate:g}",
         f"--controller={args.controller}",
@@ -247,15 +308,23 @@ def launch_plan(args: argparse.Namespace) -> LaunchPlan:
         f"--gcs-port={ports.gcs_remote}",
         f"--api-bind-port={ports.api_bind}",
         f"--api-port={ports.api_remote}",
-    )
+    ]
+    if log_path is not None:
+        fcu_args += [
+            f"--log={log_path}",
+            f"--seed={args.seed}",
+            f"--gusts={args.gusts}",
+            f"--speed={speed}",
+        ]
     banner = (
         f"mars-sitl: vehicle {sysid} (instance {i}), {args.controller}, speed {speed},"
         f" {args.rate:g} Hz\n"
         f"  GCS link  udp 127.0.0.1:{ports.gcs_bind} -> 127.0.0.1:{ports.gcs_remote}\n"
         f"  API link  udp 127.0.0.1:{ports.api_bind} -> 127.0.0.1:{ports.api_remote}\n"
-        f"  simulator udp 127.0.0.1:{ports.sim} (HIL lockstep)"
+        f"  simulator udp 127.0.0.1:{ports.sim} (HIL lockstep)\n"
+        f"  log       {log_path if log_path is not None else 'off (--no-log)'}"
     )
-    return LaunchPlan(ports, sysid, tuple(sim_args), fcu_args, banner)
+    return LaunchPlan(ports, sysid, log_path, tuple(sim_args), tuple(fcu_args), banner)
 
 
 def run_sitl_command(args: argparse.Namespace) -> int:

@@ -41,6 +41,7 @@ class ControlLoop:
         self.dt_s = dt_s
         self.controller: Controller | None = None
         self.saturated_steps = 0
+        self.tracing = False  # controllers that can explain their step do so (for the log)
 
     def step(
         self, t_s: float, nav: VehicleState, reference: FlatReference | None, armed: bool
@@ -52,6 +53,8 @@ class ControlLoop:
             self.controller = make_controller(
                 self.controller_name, self.vehicle, self.dt_s, self.gains
             )
+            if self.tracing and hasattr(self.controller, "tracing"):
+                self.controller.tracing = True
         out = self.controller.update(t_s, nav, reference)
         mixed = mix(out.inputs, nav.euler_rad, nav.euler_rate_rad_s, self.vehicle)
         saturated = any(out.saturated) or any(mixed.saturated)

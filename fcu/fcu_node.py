@@ -22,6 +22,7 @@ import traceback
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+import orjson
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fcu import commander as cmd
@@ -36,6 +37,7 @@ from fcu.fcu_params import (
     controller_name,
 )
 from fcu.flat_gains import FlatGains
+from fcu.flight_log import FlightLog
 from fcu.flight_modes import FlightMode, base_mode, encode
 from fcu.mission import MissionItem
 from fcu.mission_protocol import (
@@ -58,6 +60,7 @@ from sim_bridge.mavlink_link import Router, UdpLink, message_target
 from sim_bridge.param_server import ParameterServer
 from sim_bridge.param_service import PARAM_MESSAGES, addressed_to, handle_param_message
 from sim_bridge.state import VehicleState
+from sim_bridge.truth_record import TRUTH_ARRAY_NAME, decode_truth
 from sim_bridge.vehicle import VehicleParams
 
 AUTOPILOT_COMPONENT_ID = 1  # QGC and MAVSDK only take component 1 for the autopilot (§2.1)
@@ -74,7 +77,9 @@ CAPABILITIES = (
 )
 _POLL_S = 0.005  # longest select(): telemetry (50 Hz streams) is then at most 5 ms late
 # Messages of the lockstep exchange: never forwarded to a GCS (ARCHITECTURE.md routing).
-_HIL_MESSAGES = frozenset({"HIL_SENSOR", "HIL_STATE_QUATERNION", "ODOMETRY", "HIL_GPS"})
+_HIL_MESSAGES = frozenset(
+    {"HIL_SENSOR", "HIL_STATE_QUATERNION", "ODOMETRY", "HIL_GPS", "DEBUG_FLOAT_ARRAY"}
+)
 _MISSION_MESSAGES = frozenset(
     {
         "MISSION_COUNT",
@@ -126,6 +131,7 @@ class FcuNode:
         rate_hz: float,
         fcu_params: FcuParams,
         ltp: LocalTangentPlane,
+        flight_log: FlightLog | None = None,
     ) -> None:
         self.links = links
         self.system_id = system_id
@@ -148,7 +154,6 @@ class FcuNode:
         self.gcs_watch = LinkWatch(fcu_params.gcs_timeout_s)
         self.sim_watch = LinkWatch(fcu_params.sim_timeout_s)
         self.nav: VehicleState | None = None
-        self.truth_fields: dict[str, float] | None = None
         self.nav_out: NavigatorOutput | None = None
         self.last_output = LoopOutput(IDLE, None, False)
         self.time_usec = 0
@@ -160,6 +165,19 @@ class FcuNode:
         self._next_mission_current_s = 0.0
         self._last_mission_current: tuple[int, int, int] | None = None
         self._statustext_id = 0
+        self.flight_log = flight_log
+        if flight_log is not None:
+            self.loop.tracing = True
+            for link in links.all():
+                link.tap_rx = self._tap(flight_log, link.name, received=True)
+                link.tap_tx = self._tap(flight_log, link.name, received=False)
+
+    @staticmethod
+    def _tap(flight_log: FlightLog, link: str, *, received: bool) -> Callable[[bytes], None]:
+        def tap(frame: bytes) -> None:
+            flight_log.frame(link, frame, received=received)
+
+        return tap
 
     # ---- state the cores ask for ------------------------------------------------------------
 
@@ -202,9 +220,13 @@ class FcuNode:
         frame = msg.pack(self.links.gcs.mav)
         for link in self.links.ground():
             link.send_bytes(frame)
+        if self.flight_log is not None:
+            self.flight_log.message(msg)
 
     def status(self, severity: int, text: str) -> None:
         """STATUSTEXT to the ground links; longer texts go in 50-character chunks (§2.9)."""
+        if self.flight_log is not None:
+            self.flight_log.status(severity, text, "fcu")
         raw = text.encode("utf-8")[: STATUSTEXT_CHARS * 4]
         if len(raw) <= STATUSTEXT_CHARS:
             self.send_ground(mavlink2.MAVLink_statustext_message(severity, raw, 0, 0))
@@ -322,6 +344,8 @@ class FcuNode:
             self._from_sim(kind, msg)
             return
         self.router.learn(msg, link)
+        if self.flight_log is not None:
+            self.flight_log.message(msg)
         now = time.perf_counter()
         gcs_heartbeat = kind == "HEARTBEAT" and msg.type == mavlink2.MAV_TYPE_GCS
         if gcs_heartbeat and self.gcs_watch.seen(now):
@@ -377,40 +401,67 @@ class FcuNode:
                     self.links.hil.send_bytes(self._last_answer)
             else:
                 self._pending_usec = msg.time_usec
-        elif kind == "HIL_STATE_QUATERNION":
-            self.truth_fields = None  # ground truth is for the log (not used for control)
-        else:
+        elif kind == "DEBUG_FLOAT_ARRAY" and msg.name == TRUTH_ARRAY_NAME:
+            if self.flight_log is not None:
+                self.flight_log.truth(msg.time_usec, decode_truth(msg.time_usec, msg.data))
+        elif kind not in _HIL_MESSAGES:
             self.router.learn(msg, self.links.hil)
             self._forward(self.links.hil, msg)
+            if self.flight_log is not None:
+                self.flight_log.message(msg)
+                if kind == "STATUSTEXT":
+                    self.flight_log.status(msg.severity, msg.text, "sim")
 
     def _control_step(self, time_usec: int) -> None:
         self.time_usec = time_usec
         t_s = self.t_s
         nav = self.nav
         armed = self.commander.armed
+        nav_out = None
         if nav is None:
             out = LoopOutput(IDLE, None, False)
         else:
             nav_out = self.navigator.update(t_s, nav, armed=armed)
             self.nav_out = nav_out
             out = self.loop.step(t_s, nav, nav_out.reference, armed)
-            self._navigator_events(nav_out)
         self.last_output = out
         answer = mavlink2.MAVLink_hil_actuator_controls_message(
             **hil_codec.actuator_controls_fields(out.commands, time_usec, self.commander.armed)
         ).pack(self.links.hil.mav)
         self._last_answer = answer
         self._stepped_usec = time_usec
-        self.links.hil.send_bytes(answer)
+        self.links.hil.send_bytes(answer)  # first: the simulator integrates while we go on
         self.counters.steps += 1
+        log = self.flight_log
+        if log is not None:
+            log.write_pending()
+            if nav is not None and nav_out is not None:
+                log.step(
+                    t_s,
+                    time_usec,
+                    nav,
+                    nav_out.reference,
+                    out,
+                    self.loop.controller_name,
+                    self.loop.controller,
+                )
+                log.mode(t_s, armed, nav_out.mode.px4_name, nav_out.landed_state)
+        if nav_out is not None:
+            self._navigator_events(nav_out)
 
     def _navigator_events(self, nav_out: NavigatorOutput) -> None:
         for event in nav_out.events:
             if isinstance(event, ItemReached):
                 self.send_ground(mavlink2.MAVLink_mission_item_reached_message(event.seq))
+                if self.flight_log is not None and self.nav is not None:
+                    self.flight_log.event(
+                        self.t_s, "item_reached", seq=event.seq, pos_enu_m=self.nav.pos_enu_m
+                    )
             elif isinstance(event, CurrentChanged):
                 self.missions.current_seq = event.seq
                 self._send_mission_current()
+                if self.flight_log is not None:
+                    self.flight_log.event(self.t_s, "current", seq=event.seq)
             elif isinstance(event, StatusText):
                 self.status(event.severity, event.text)
         if nav_out.request_disarm and self.commander.armed:
@@ -487,6 +538,12 @@ class FcuNode:
         if server.mission is not before:
             nav = self.nav or VehicleState.hover((0.0, 0.0, 0.0))
             self.navigator.set_mission(server.mission, server.current_seq, self.t_s, nav)
+            if self.flight_log is not None:
+                self.flight_log.attach(
+                    f"mission-{server.counters.uploads_accepted}.json",
+                    orjson.dumps([item.to_fields() for item in server.mission]),
+                    "application/json",
+                )
         self._send_mission(out, link)
 
     def _send_mission(self, out: Iterable[object], link: UdpLink | None) -> None:
@@ -571,6 +628,9 @@ class FcuNode:
                 self._send_mission_current()
         self._send_mission(self.missions.tick(now), None)
         self._failsafes(now)
+        if self.flight_log is not None:
+            self.flight_log.write_pending()
+            self.flight_log.clock(now, self.counters.stalls)
 
     def _failsafes(self, now: float) -> None:
         if self.sim_watch.check(now):
@@ -601,6 +661,8 @@ class FcuNode:
             return
         self.counters.gcs_failsafes += 1
         refusal = self.navigator.request_mode(self.t_s, self.nav, mode, armed=True)
+        if self.flight_log is not None:
+            self.flight_log.event(self.t_s, "failsafe", text=f"GCS lost: {mode.px4_name}")
         self.status(
             mavlink2.MAV_SEVERITY_CRITICAL,
             f"failsafe: GCS link lost {silence:g} s, {mode.px4_name}"

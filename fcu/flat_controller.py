@@ -96,6 +96,27 @@ def _clamp(value: float, limit_low: float, limit_high: float) -> tuple[float, bo
     return value, False
 
 
+@dataclass(frozen=True, slots=True)
+class FlatTrace:
+    """What one step of the flat controller computed, for the log (built only when tracing).
+
+    Errors are reference minus the observer's estimate (w1..w4 of CONTROL.md: position, velocity,
+    acceleration, jerk per horizontal axis; position and velocity for z and yaw). Virtual
+    controls are the channel laws' outputs: snap for x/y, acceleration for z and yaw.
+    """
+
+    error_x: tuple[float, float, float, float]
+    error_y: tuple[float, float, float, float]
+    error_z: tuple[float, float]
+    error_yaw: tuple[float, float]
+    virtual_xy_mps4: tuple[float, float]
+    known_snap_mps4: tuple[float, float]
+    virtual_z_mps2: float
+    thrust_cmd_mps2: float
+    thrust_mps2: float
+    virtual_yaw_rad_s2: float
+
+
 class FlatController:
     """Flat inversion + extended state observers + a per-channel tracking law.
 
@@ -136,6 +157,8 @@ class FlatController:
         self._started = False
         self._last_output: ControlOutput | None = None
         self.rejected_inputs = 0
+        self.tracing = False  # set by a logging caller: then ``trace`` is filled every step
+        self.trace: FlatTrace | None = None
 
     def _start(self, nav: VehicleState) -> None:
         (x, y, z), (vx, vy, vz) = nav.pos_enu_m, nav.vel_enu_mps
@@ -242,4 +265,17 @@ class FlatController:
             (px[2] - fx, py[2] - fy, qz[2]),
         )
         self._last_output = out
+        if self.tracing:
+            self.trace = FlatTrace(
+                (r0[0] - px[0], r1[0] - px[1], r2[0] - px[2], r3[0] - px[3]),
+                (r0[1] - py[0], r1[1] - py[1], r2[1] - py[2], r3[1] - py[3]),
+                (ref.pos_enu_m[2] - qz[0], ref.vel_enu_mps[2] - qz[1]),
+                (ref.yaw_rad - q[0], ref.yaw_rate_rad_s - q[1]),
+                (vx, vy),
+                (dk[0], dk[1]),
+                tau_z,
+                thrust_cmd,
+                thrust,
+                u4,
+            )
         return out

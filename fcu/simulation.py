@@ -14,14 +14,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fcu.control_loop import LoopOutput
+from fcu.control_types import Controller, ControlOutput
 from fcu.controllers import make_controller
 from fcu.flat_gains import FlatGains, noisy_navigation_gains
+from fcu.flight_log import FlightLog
 from fcu.mixer import mix
-from fcu.reference import Trajectory
+from fcu.reference import FlatReference, Trajectory
+from sim_bridge.actuators import ActuatorCommands, clamp_commands
 from sim_bridge.dynamics import CoaxialPlant, trimmed_hover
 from sim_bridge.gust_profile import GustProfile
-from sim_bridge.gusts import GustModel
+from sim_bridge.gusts import GustModel, WindSample
 from sim_bridge.navigation import NavigationError
+from sim_bridge.sim_core import USEC_PER_S
+from sim_bridge.state import VehicleState
+from sim_bridge.truth_record import TruthSample
 from sim_bridge.vehicle import VehicleParams
 
 DIVERGENCE_ERROR_M = 50.0  # a tracking error this large means the flight is lost
@@ -87,8 +94,43 @@ def robust_plant(vehicle: VehicleParams) -> VehicleParams:
     )
 
 
-def simulate(config: SimulationConfig) -> SimulationReport:
-    """Fly ``config.trajectory`` for ``config.duration_s`` and report the tracking figures."""
+def _record_step(
+    flight_log: FlightLog,
+    k: int,
+    t: float,
+    dt: float,
+    plant: CoaxialPlant,
+    truth: VehicleState,
+    wind: WindSample,
+    nav: VehicleState,
+    ref: FlatReference,
+    out: ControlOutput,
+    commands: ActuatorCommands,
+    controller: Controller,
+) -> None:
+    time_usec = round(k * dt * USEC_PER_S)
+    flight_log.truth(
+        time_usec,
+        TruthSample(
+            step=k,
+            flight_time_s=t,
+            state=truth,
+            rotor_commands=clamp_commands(plant.last_commands),
+            wind_enu_mps=wind.vel_enu_mps,
+            wind_raw_enu_mps=wind.raw_vel_enu_mps,
+            disturbance_acc_enu_mps2=plant.translational_disturbance_mps2(wind.vel_enu_mps),
+        ),
+    )
+    loop_output = LoopOutput(commands, out, any(out.saturated))
+    flight_log.step(t, time_usec, nav, ref, loop_output, controller.name, controller)
+
+
+def simulate(config: SimulationConfig, flight_log: FlightLog | None = None) -> SimulationReport:
+    """Fly ``config.trajectory`` for ``config.duration_s`` and report the tracking figures.
+
+    With ``flight_log`` every step's reference, controller internals, truth and gust are
+    recorded (the topics of the SITL's log, without the MAVLink ones).
+    """
     dt = 1.0 / config.rate_hz
     steps = round(config.duration_s * config.rate_hz)
     nominal = VehicleParams()
@@ -96,6 +138,8 @@ def simulate(config: SimulationConfig) -> SimulationReport:
     gains = noisy_navigation_gains(FlatGains()) if config.robust else FlatGains()
     rng_gusts, rng_nav = np.random.default_rng(config.seed).spawn(2)
     controller = make_controller(config.controller, nominal, dt, gains)
+    if flight_log is not None and hasattr(controller, "tracing"):
+        controller.tracing = True
     ref0 = config.trajectory.reference_at(0.0)
     gusts = GustModel(config.gust_profile, dt, rng_gusts)
     # the flight starts in trimmed hover at p_r(0) in the wind of t = 0 (CONTROL.md §9)
@@ -155,6 +199,10 @@ def simulate(config: SimulationConfig) -> SimulationReport:
         if last_u23 is not None:
             activity += 0.5 * (abs(u23[0] - last_u23[0]) + abs(u23[1] - last_u23[1]))
         last_u23 = u23
+        if flight_log is not None:
+            _record_step(
+                flight_log, k, t, dt, plant, truth, wind, nav, ref, out, commands, controller
+            )
         truth = plant.step(commands, wind.vel_enu_mps, dt)
         done = k + 1
     wall = time.perf_counter() - wall0

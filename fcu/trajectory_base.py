@@ -38,6 +38,9 @@ SMOOTHSTEP_D1_PEAK = 315.0 / 128.0
 SMOOTHSTEP_D2_PEAK = 2520.0 * (3.0 / 14.0) ** 3 / math.sqrt(7.0)
 """max |s''(τ)| ≈ 9.372: s''' = 0 where u = 3/14, i.e. |u'| = 1/√7."""
 
+SMOOTHSTEP_D4_PEAK = 622.5327
+"""max |s''''(τ)| ≈ 622.53, at τ ≈ 0.330 and 0.670 (by dense sampling; a test checks it)."""
+
 _BEFORE: Derivs5 = (0.0, 0.0, 0.0, 0.0, 0.0)
 _AFTER: Derivs5 = (1.0, 0.0, 0.0, 0.0, 0.0)
 

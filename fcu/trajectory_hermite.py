@@ -22,7 +22,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from fcu.trajectory_base import SMOOTHSTEP_D1_PEAK, SMOOTHSTEP_D2_PEAK, Derivs5, smoothstep_c4
+from fcu.trajectory_base import (
+    SMOOTHSTEP_D1_PEAK,
+    SMOOTHSTEP_D2_PEAK,
+    SMOOTHSTEP_D4_PEAK,
+    Derivs5,
+    smoothstep_c4,
+)
 from sim_bridge.state import Vec3
 
 _B_COEFFS = (-56.0, 196.0, -260.0, 155.0, -35.0)  # of τ^5 .. τ^9
@@ -53,6 +59,12 @@ _GROW = 1.05  # duration growth per step while a limit is violated
 _GROW_STEPS = 80  # 1.05^80 ≈ 50 times the first estimate, then give up (the caller slows down)
 _REFINE_STEPS = 8  # bisection steps between the last failing and first passing duration
 _T_MIN_S = 1e-3  # numerical floor on a segment's duration
+# Snap of a short move: the flat controller feeds the reference snap forward to the cyclic
+# (snap ~ g_m x angular acceleration), so a few-millimetre hop planned from the speed and
+# acceleration limits alone (T grows as sqrt(L)) would ask for 10^6 m/s^4. 10 m/s^4 is
+# 2.7 rad/s^2 of roll or pitch acceleration on Mars, a quarter of VEH_AACC_RP; the floor only
+# binds for moves shorter than ~0.1 m.
+SNAP_MAX_MPS4 = 10.0
 
 # (s', s'', b', b'') on the check grid, computed once.
 _GRID = tuple(
@@ -130,7 +142,8 @@ def segment_duration(
             # With mean speed (v0 + v1)/2 along the leg the speed blends monotonically from v0 to
             # v1; starting from the rest-to-rest estimate instead would make it back up mid-leg.
             T = min(T, length / along)
-    T = max(T, abs(dyaw) * SMOOTHSTEP_D1_PEAK / (ymax * (1.0 - _MARGIN)), _T_MIN_S)
+    t_snap = (length * SMOOTHSTEP_D4_PEAK / SNAP_MAX_MPS4) ** 0.25
+    T = max(T, t_snap, abs(dyaw) * SMOOTHSTEP_D1_PEAK / (ymax * (1.0 - _MARGIN)), _T_MIN_S)
     if _feasible(dp, v0, v1, T, vlim, alim):
         return T
     for _ in range(_GROW_STEPS):

@@ -51,14 +51,21 @@ class AppliedInputs:
     clipped: bool  # a command was outside its range and was clamped
 
 
+def clamp_commands(commands: ActuatorCommands) -> tuple[float, float, float, float]:
+    """(upper, lower, cyclic roll, cyclic pitch) limited to their ranges, as the rotors see them."""
+    return (
+        clamp(commands.upper_rotor, 0.0, 1.0),
+        clamp(commands.lower_rotor, 0.0, 1.0),
+        clamp(commands.cyclic_roll_frd, -1.0, 1.0),
+        clamp(commands.cyclic_pitch_frd, -1.0, 1.0),
+    )
+
+
 def unmix(
     commands: ActuatorCommands, euler_rad: Vec3, euler_rate_rad_s: Vec3, params: VehicleParams
 ) -> AppliedInputs:
     """Forces and moments of the rotors for ``commands`` at the given attitude and rates."""
-    upper = clamp(commands.upper_rotor, 0.0, 1.0)
-    lower = clamp(commands.lower_rotor, 0.0, 1.0)
-    roll = clamp(commands.cyclic_roll_frd, -1.0, 1.0)
-    pitch = clamp(commands.cyclic_pitch_frd, -1.0, 1.0)
+    upper, lower, roll, pitch = clamp_commands(commands)
     clipped = (upper, lower, roll, pitch) != (
         commands.upper_rotor,
         commands.lower_rotor,

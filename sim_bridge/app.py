@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim_bridge.gc_tuning import settle_after_startup
 from sim_bridge.geodesy import LocalTangentPlane
 from sim_bridge.gust_profile import GustProfileError, resolve_gust_profile
 from sim_bridge.hil_server import SIM_COMPONENT_ID, HilServer
@@ -54,6 +55,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=None, help="HIL port (default 4560+instance)")
     p.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
     p.add_argument(
+        "--send-truth",
+        action="store_true",
+        help="add the ground truth to every HIL step for the FCU's log",
+    )
+    p.add_argument(
         "--truth-csv", type=Path, default=None, help="write the ground truth of every step here"
     )
     return p
@@ -86,7 +92,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     server = HilServer(core, link, params, ltp, speed=args.speed, system_id=system_id)
     if args.truth_csv is not None:
         server.truth_rows = []
+    server.send_truth = args.send_truth
     print(f"sim_bridge: HIL on udp {args.bind}:{link.local_port}", flush=True)
+    settle_after_startup()
     print("ready", flush=True)
     counters = server.run(stop_requested, max_steps=args.max_steps)
     print(

@@ -139,6 +139,11 @@ class CoaxialPlant:
             self.on_ground = self._x[2] == ground_alt_m
 
     @property
+    def last_commands(self) -> ActuatorCommands:
+        """The commands the last step flew (the last valid ones: non-numbers are held off)."""
+        return self._last_valid
+
+    @property
     def state(self) -> VehicleState:
         return VehicleState.from_vector(self._time_s, self._x)
 

@@ -28,13 +28,14 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink2
 
 from sim_bridge import hil_codec
-from sim_bridge.actuators import ActuatorCommands
+from sim_bridge.actuators import ActuatorCommands, clamp_commands
 from sim_bridge.geodesy import LocalTangentPlane
 from sim_bridge.mavlink_link import UdpLink
 from sim_bridge.param_server import ParameterServer
 from sim_bridge.param_service import PARAM_MESSAGES, addressed_to, handle_param_message
-from sim_bridge.sim_core import SimCore
+from sim_bridge.sim_core import Observation, SimCore
 from sim_bridge.sim_params import SimParams
+from sim_bridge.truth_record import TRUTH_ARRAY_ID, TRUTH_ARRAY_NAME, TruthSample, encode_truth
 
 SIM_COMPONENT_ID = 25  # ARCHITECTURE.md: the simulator is component 25 behind the HIL link
 HEARTBEAT_PERIOD_S = 1.0
@@ -77,6 +78,7 @@ class HilServer:
         self._last_step_wall_s = 0.0
         self._liftoff_wall_s: float | None = None
         self.truth_rows: list[tuple[float, ...]] | None = None  # set to a list to record
+        self.send_truth = False  # add SIM_TRUTH to every step's datagram (the run is logged)
 
     def _record(self) -> None:
         """One ground-truth row per integrated step: step, time, flight time, 12 states."""
@@ -88,10 +90,26 @@ class HilServer:
 
     # ---- outgoing ---------------------------------------------------------------------------
 
+    def _truth_frame(self, obs: Observation) -> bytes:
+        plant = self.core.plant
+        sample = TruthSample(
+            step=obs.step,
+            flight_time_s=self.core.flight_time_s(obs.step),
+            state=obs.truth,
+            rotor_commands=clamp_commands(plant.last_commands),
+            wind_enu_mps=obs.wind.vel_enu_mps,
+            wind_raw_enu_mps=obs.wind.raw_vel_enu_mps,
+            disturbance_acc_enu_mps2=plant.translational_disturbance_mps2(obs.wind.vel_enu_mps),
+        )
+        return mavlink2.MAVLink_debug_float_array_message(
+            obs.time_usec, TRUTH_ARRAY_NAME.encode(), TRUTH_ARRAY_ID, encode_truth(sample)
+        ).pack(self.link.mav)
+
     def _sensor_frame(self) -> bytes:
         obs = self.core.observe()
         mav = self.link.mav
-        return b"".join(
+        truth = self._truth_frame(obs) if self.send_truth else b""
+        return truth + b"".join(
             (
                 mavlink2.MAVLink_odometry_message(
                     **hil_codec.odometry_fields(obs.nav, obs.time_usec)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import errno
 import socket
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -73,6 +73,9 @@ class UdpLink:
         self.remote = remote
         self.peers: list[Address] = []
         self.locked = False
+        # Optional observers of every good frame received and every frame sent (the log).
+        self.tap_rx: Callable[[bytes], None] | None = None
+        self.tap_tx: Callable[[bytes], None] | None = None
         self.mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self.mav.robust_parsing = True
         self.counters = LinkCounters()
@@ -119,6 +122,8 @@ class UdpLink:
                 else:
                     counters.rx_messages += 1
                     messages.append((msg, addr))
+                    if self.tap_rx is not None:
+                        self.tap_rx(msg.get_msgbuf())
 
     def _drop_partial_frame(self) -> bool:
         """Forget bytes left over from this datagram: over UDP a frame never spans datagrams,
@@ -156,6 +161,8 @@ class UdpLink:
 
     def send_bytes(self, frame: bytes) -> None:
         """Send an already packed frame (a routed message keeps its original header)."""
+        if self.tap_tx is not None:
+            self.tap_tx(frame)
         for addr in self.destinations():
             try:
                 self.sock.sendto(frame, addr)

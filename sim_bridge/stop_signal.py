@@ -1,14 +1,21 @@
-"""Ctrl-C and SIGTERM as a flag the process loops poll (both SITL processes use this)."""
+"""When a SITL process should stop: Ctrl-C, SIGTERM, or its launcher gone.
+
+Both processes poll the function :func:`stop_on_signals` returns. Besides the signals it
+watches the parent process: if ``mars-sitl run`` dies without stopping its children (even by
+SIGKILL), they are re-parented and notice it here, instead of running on at full speed.
+"""
 
 from __future__ import annotations
 
+import os
 import signal
 from collections.abc import Callable
 
 
-def stop_on_signals() -> Callable[[], bool]:
-    """Install SIGINT/SIGTERM handlers; the returned function says whether one arrived."""
+def stop_on_signals(*, with_parent: bool = True) -> Callable[[], bool]:
+    """Install SIGINT/SIGTERM handlers; the returned function says whether to stop."""
     received: list[int] = []
+    parent = os.getppid()
 
     def handler(signum: int, frame: object) -> None:
         del frame
@@ -16,4 +23,8 @@ def stop_on_signals() -> Callable[[], bool]:
 
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
-    return lambda: bool(received)
+
+    def should_stop() -> bool:
+        return bool(received) or (with_parent and os.getppid() != parent)
+
+    return should_stop

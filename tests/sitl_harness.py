@@ -67,6 +67,7 @@ class Sitl:
     process: subprocess.Popen[str]
     ports: SitlPorts
     sysid: int
+    log_dir: Path | None = None
     lines: list[str] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
     ready: threading.Event = field(default_factory=threading.Event)
@@ -82,6 +83,14 @@ class Sitl:
         assert self.process.stderr is not None
         for line in self.process.stderr:
             self.errors.append(line.rstrip("\n"))
+
+    @property
+    def log_path(self) -> Path:
+        """The MCAP file the run announced (``  log       <path>`` in its banner)."""
+        for line in self.lines:
+            if line.startswith("  log ") and line.split()[-1].endswith(".mcap"):
+                return Path(line.split()[-1])
+        raise AssertionError(f"the run printed no log path: {self.lines[:12]}")
 
     def stop(self) -> int:
         if self.process.poll() is None:
@@ -106,8 +115,12 @@ def start_sitl(
     gusts: str = "calm",
     extra: Sequence[str] = (),
     ports: SitlPorts | None = None,
+    log_dir: Path | None = None,
 ) -> Sitl:
+    """Start ``mars-sitl run``; logging is off unless ``log_dir`` is given (tests that need
+    the log pass their tmp_path, so no test writes into the checkout's runs/)."""
     ports = ports or SitlPorts.free()
+    logging = ["--no-log"] if log_dir is None else [f"--log-dir={log_dir}"]
     cmd = mars_sitl_command(
         "run",
         f"--speed={speed}",
@@ -119,6 +132,7 @@ def start_sitl(
         f"--api-bind-port={ports.api_bind}",
         f"--gcs-port={ports.gcs_remote}",
         f"--api-port={ports.api_remote}",
+        *logging,
         *extra,
     )
     process = subprocess.Popen(
@@ -129,7 +143,7 @@ def start_sitl(
         text=True,
         cwd=Path(__file__).resolve().parents[1],
     )
-    sitl = Sitl(process, ports, sysid)
+    sitl = Sitl(process, ports, sysid, log_dir)
     threading.Thread(target=sitl._pump, daemon=True).start()
     threading.Thread(target=sitl._pump_errors, daemon=True).start()
     if not sitl.ready.wait(START_TIMEOUT_S):
@@ -169,6 +183,8 @@ class GroundStation:
         self.statustexts: list[str] = []
         self._chunk_id = 0
         self.reached: list[tuple[int, tuple[float, float, float] | None]] = []
+        self.frames: list[bytes] = []  # every frame received, byte for byte, when capturing
+        self.capture_frames = False
 
     @property
     def mav(self) -> mavlink2.MAVLink:
@@ -213,6 +229,8 @@ class GroundStation:
                 continue
             if msg.get_type() == "BAD_DATA":
                 continue
+            if self.capture_frames:
+                self.frames.append(bytes(msg.get_msgbuf()))
             self._note(msg)
             return msg
 

@@ -5,10 +5,12 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import tempfile
 from importlib.metadata import entry_points
 from pathlib import Path
 
 import pytest
+from mcap.reader import make_reader
 
 REPORT_KEYS = {
     "controller",
@@ -28,6 +30,10 @@ REPORT_KEYS = {
 RUN_TIMEOUT_S = 120
 
 
+# Runs start in a scratch directory, so their default runs/ logs never land in the checkout.
+SCRATCH = Path(tempfile.mkdtemp(prefix="mars-sitl-cli-"))
+
+
 def mars_sitl(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "fcu.cli", *args],
@@ -35,6 +41,7 @@ def mars_sitl(*args: str) -> subprocess.CompletedProcess[str]:
         text=True,
         timeout=RUN_TIMEOUT_S,
         check=False,
+        cwd=SCRATCH,
     )
 
 
@@ -119,3 +126,28 @@ def test_bad_options_are_refused_by_the_parser(args: list[str]) -> None:
     result = mars_sitl("simulate", *args)
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
+
+
+def test_simulate_writes_an_mcap_log_and_prints_its_path(tmp_path: Path) -> None:
+    result = mars_sitl("simulate", "--duration", "1", "--log-dir", str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    line = next(x for x in result.stdout.splitlines() if x.strip().startswith("log"))
+    path = Path(line.split()[-1])
+    assert path.parent == tmp_path and path.suffix == ".mcap"
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        counts: dict[str, int] = {}
+        for _schema, channel, _message in reader.iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+    # 1 s at 400 Hz: one truth, gust, reference and loop record per step
+    for topic in ("/sim/truth/state", "/sim/env/gust", "/fcu/ctrl/ref", "/fcu/ctrl/xy"):
+        assert counts.get(topic) == 400, (topic, counts.get(topic))
+    assert metadata["run"]["recorded_by"] == "simulate"
+    assert metadata["run"]["seed"] == "22"  # S2_moderate's own seed
+
+
+def test_simulate_no_log_writes_nothing(tmp_path: Path) -> None:
+    result = mars_sitl("simulate", "--duration", "1", "--log-dir", str(tmp_path), "--no-log")
+    assert result.returncode == 0, result.stderr
+    assert list(tmp_path.iterdir()) == []

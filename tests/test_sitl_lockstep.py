@@ -241,3 +241,23 @@ def test_no_gcs_loss_failsafe_without_a_gcs_ever_seen() -> None:
         assert decode(hb.custom_mode) is FlightMode.HOLD
         assert not any("GCS link lost" in t for t in gcs.statustexts)
         gcs.close()
+
+
+def test_children_stop_when_the_launcher_is_killed() -> None:
+    """A SIGKILLed ``mars-sitl run`` cannot stop its children; they notice and stop."""
+    sitl = start_sitl(speed="max")
+    pattern = f"--sim-port={sitl.ports.sim}|--port={sitl.ports.sim}"
+    try:
+        os.kill(sitl.process.pid, signal.SIGKILL)
+        sitl.process.wait(10)
+        deadline = time.monotonic() + 5.0  # they poll their parent at least every 0.2 s
+        left = "?"
+        while time.monotonic() < deadline:
+            found = subprocess.run(["pgrep", "-f", "--", pattern], capture_output=True, text=True)
+            left = found.stdout.strip()
+            if not left:
+                break
+            time.sleep(0.1)
+        assert not left, f"children still running after 5 s: {left}"
+    finally:
+        subprocess.run(["pkill", "-f", "--", pattern], capture_output=True)

@@ -1,0 +1,294 @@
+"""The FCU's onboard log: what the flight stack records into its MCAP file, and when.
+
+The FCU's MAVLink module calls one method per event (a frame crossed a link, a control step
+ran, the simulator's truth arrived, a STATUSTEXT was sent ...); this class turns them into the
+topics of LOGGING.md with log_time = the fixed epoch + simulated time, and leaves the file
+handling to :class:`logs.recorder.Recorder`. Nothing here reads the wall clock except the
+``/sim/clock`` record, which exists to relate the two clocks.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fcu import flight_records as rec
+from fcu.control_loop import LoopOutput
+from fcu.flat_controller import FlatController
+from fcu.reference import FlatReference
+from logs import foxglove_schemas as fox
+from logs import topics
+from logs.recorder import Recorder
+from sim_bridge.frames import enu_to_ned, quat_enu_flu_to_ned_frd, quat_from_euler_zyx
+from sim_bridge.state import VehicleState
+from sim_bridge.truth_record import TruthSample
+
+_LOOP_TOPICS = tuple(topics.TOPIC_CTRL_PREFIX + loop for loop in ("xy", "z", "yaw"))
+_LOOP_SCHEMAS = tuple(rec.LOOP_SCHEMAS[loop] for loop in ("xy", "z", "yaw"))
+TF_PERIOD_USEC = 20_000  # 50 Hz of simulated time for /tf and /viz (mcap.md §2.1)
+CLOCK_PERIOD_S = 1.0  # /sim/clock once a wall second
+
+# Which link ends a link's frames travel between: (received: src -> dst, sent: src -> dst).
+_LINK_ENDS = {"gcs": ("gcs", "fcu"), "api": ("api", "fcu"), "hil": ("sim", "fcu")}
+# The lockstep messages are logged raw only (400 Hz each; decoded offline when needed).
+_NOT_DECODED = frozenset(
+    {"HIL_SENSOR", "HIL_STATE_QUATERNION", "ODOMETRY", "HIL_ACTUATOR_CONTROLS", "DEBUG_FLOAT_ARRAY"}
+)
+
+
+def _pose_ned(state: VehicleState) -> tuple[list[float], list[float]]:
+    """(translation NED, rotation x y z w NED/FRD) of ``state`` for Foxglove."""
+    phi, theta, psi = state.euler_rad
+    w, x, y, z = quat_enu_flu_to_ned_frd(quat_from_euler_zyx(phi, theta, psi))
+    return list(enu_to_ned(state.pos_enu_m)), [x, y, z, w]
+
+
+class FlightLog:
+    """Records one FCU's run; every method is cheap when called at the control rate."""
+
+    def __init__(self, recorder: Recorder, *, udp_ports: Mapping[str, str]) -> None:
+        self.recorder = recorder
+        self._udp = dict(udp_ports)
+        self._raw_topics: dict[tuple[str, bool], tuple[str, dict[str, str]]] = {}
+        self.time_usec = 0
+        self._next_tf_usec = 0
+        self._next_truth_tf_usec = 0
+        self._next_clock_s = 0.0
+        self._wall0_s = time.monotonic()
+        self._mode: tuple[bool, str, int] | None = None
+        self._wrote_static_tf = False
+        # Frames and truth are kept until write_pending(): the FCU calls it after it has
+        # answered the simulator, so the writing overlaps the simulator's own step.
+        self._pending_frames: list[tuple[str, dict[str, str], bytes, int]] = []
+        self._pending_truth: list[tuple[int, TruthSample]] = []
+
+    def _log_time(self) -> int:
+        return topics.log_time_ns(self.time_usec)
+
+    # ---- MAVLink ------------------------------------------------------------------------
+
+    def _raw_channel(self, link: str, received: bool) -> tuple[str, dict[str, str]]:
+        key = (link, received)
+        channel = self._raw_topics.get(key)
+        if channel is None:
+            far, fcu = _LINK_ENDS[link]
+            src, dst = (far, fcu) if received else (fcu, far)
+            meta = {
+                "link": link,
+                "src": src,
+                "dst": dst,
+                "udp": self._udp.get(link, ""),
+                "mavlink": "2",
+                "dialect": "common",
+                "recorded_by": "fcu",
+            }
+            channel = (topics.raw_topic(src, dst), meta)
+            self._raw_topics[key] = channel
+        return channel
+
+    def frame(self, link: str, frame: bytes, *, received: bool) -> None:
+        """One MAVLink frame, exactly as it crossed ``link`` (written by write_pending)."""
+        topic, meta = self._raw_channel(link, received)
+        self._pending_frames.append((topic, meta, frame, self._log_time()))
+
+    def write_pending(self) -> None:
+        """Write the frames and truth collected since the last call, in arrival order."""
+        if self._pending_frames:
+            raw = self.recorder.raw
+            for topic, meta, frame, log_time in self._pending_frames:
+                raw(topic, frame, log_time, link=meta)
+            self._pending_frames.clear()
+        if self._pending_truth:
+            for time_usec, sample in self._pending_truth:
+                self._write_truth(time_usec, sample)
+            self._pending_truth.clear()
+
+    def message(self, msg: mavlink2.MAVLink_message) -> None:
+        """A decoded message (received, or sent on a ground link), except the lockstep ones."""
+        if msg.get_type() not in _NOT_DECODED:
+            self.recorder.mavlink(msg, self._log_time())
+
+    # ---- flight -------------------------------------------------------------------------
+
+    def step(
+        self,
+        t_s: float,
+        time_usec: int,
+        nav: VehicleState,
+        reference: FlatReference | None,
+        out: LoopOutput,
+        controller_name: str,
+        controller: object | None,
+    ) -> None:
+        """One control step: the reference, and per loop the measurement, the outputs and
+        (flat controllers) the errors, laws and observers. Nothing while idle on the ground."""
+        self.time_usec = time_usec
+        log_time = self._log_time()
+        r = self.recorder
+        control = out.control
+        if reference is not None and control is not None:
+            r.json(
+                "/fcu/ctrl/ref",
+                rec.reference_record(t_s, time_usec, reference),
+                log_time,
+                schema_name="mars.fcu.Reference",
+                schema=rec.REFERENCE_SCHEMA,
+            )
+            flat = controller if isinstance(controller, FlatController) else None
+            trace = flat.trace if flat is not None else None
+            records = rec.loop_records(
+                t_s, time_usec, controller_name, nav, control, out.commands, trace
+            )
+            for topic, record, schema in zip(_LOOP_TOPICS, records, _LOOP_SCHEMAS):
+                r.json(topic, record, log_time, schema_name=schema["title"], schema=schema)
+            if flat is not None:
+                for axis, record in rec.observer_records(t_s, time_usec, flat, control).items():
+                    r.json(
+                        topics.TOPIC_FESO_PREFIX + axis,
+                        record,
+                        log_time,
+                        schema_name="mars.fcu.Observer",
+                        schema=rec.OBSERVER_SCHEMA,
+                    )
+        if time_usec >= self._next_tf_usec:
+            self._next_tf_usec = time_usec + TF_PERIOD_USEC
+            self._transform(fox.FRAME_BASE_FRD_EST, topics.TOPIC_POSE_EST, nav)
+        r.maybe_flush(log_time)
+
+    def truth(self, time_usec: int, sample: TruthSample) -> None:
+        """The simulator's ground truth and applied gust for one step (written by
+        write_pending)."""
+        self._pending_truth.append((time_usec, sample))
+
+    def _write_truth(self, time_usec: int, sample: TruthSample) -> None:
+        log_time = topics.log_time_ns(time_usec)
+        truth, gust = rec.truth_records(time_usec, sample)
+        self.recorder.json(
+            topics.TOPIC_TRUTH,
+            truth,
+            log_time,
+            schema_name="mars.sim.TruthState",
+            schema=rec.TRUTH_SCHEMA,
+        )
+        self.recorder.json(
+            topics.TOPIC_GUST, gust, log_time, schema_name="mars.sim.Gust", schema=rec.GUST_SCHEMA
+        )
+        if time_usec >= self._next_truth_tf_usec:
+            self._next_truth_tf_usec = time_usec + TF_PERIOD_USEC
+            self._transform(fox.FRAME_BASE_FRD, topics.TOPIC_POSE_TRUTH, sample.state, time_usec)
+
+    def _transform(
+        self, child: str, pose_topic: str, state: VehicleState, time_usec: int | None = None
+    ) -> None:
+        stamp_usec = self.time_usec if time_usec is None else time_usec
+        log_time = topics.log_time_ns(stamp_usec)
+        if not self._wrote_static_tf:
+            self._wrote_static_tf = True
+            self.recorder.json(
+                topics.TOPIC_TF,
+                fox.static_map_enu_to_map_ned(log_time),
+                log_time,
+                schema_name=fox.SCHEMA_FRAME_TRANSFORM,
+                schema=fox.FRAME_TRANSFORM_SCHEMA,
+            )
+        translation, rotation = _pose_ned(state)
+        self.recorder.json(
+            topics.TOPIC_TF,
+            fox.frame_transform(log_time, fox.FRAME_MAP_NED, child, translation, rotation),
+            log_time,
+            schema_name=fox.SCHEMA_FRAME_TRANSFORM,
+            schema=fox.FRAME_TRANSFORM_SCHEMA,
+        )
+        self.recorder.json(
+            pose_topic,
+            fox.pose_in_frame(log_time, fox.FRAME_MAP_NED, translation, rotation),
+            log_time,
+            schema_name=fox.SCHEMA_POSE_IN_FRAME,
+            schema=fox.POSE_IN_FRAME_SCHEMA,
+        )
+
+    # ---- events -------------------------------------------------------------------------
+
+    def status(self, severity: int, text: str, source: str) -> None:
+        """A STATUSTEXT (ours or forwarded) on ``/log``."""
+        log_time = self._log_time()
+        self.recorder.json(
+            topics.TOPIC_LOG,
+            fox.log_entry(log_time, fox.log_level_from_mav_severity(severity), text, source),
+            log_time,
+            schema_name=fox.SCHEMA_LOG,
+            schema=fox.LOG_SCHEMA,
+        )
+
+    def mode(self, t_s: float, armed: bool, mode: str, landed_state: int) -> None:
+        """Arming, flight mode and landed state, recorded when one of them changes."""
+        current = (armed, mode, landed_state)
+        if current == self._mode:
+            return
+        self._mode = current
+        self.recorder.json(
+            topics.TOPIC_MODE,
+            rec.mode_record(t_s, self.time_usec, armed, mode, landed_state),
+            self._log_time(),
+            schema_name="mars.fcu.Mode",
+            schema=rec.MODE_SCHEMA,
+        )
+
+    def event(
+        self,
+        t_s: float,
+        kind: str,
+        *,
+        seq: int | None = None,
+        pos_enu_m: Sequence[float] | None = None,
+        text: str | None = None,
+    ) -> None:
+        self.recorder.json(
+            topics.TOPIC_EVENTS,
+            rec.event_record(t_s, self.time_usec, kind, seq=seq, pos_enu_m=pos_enu_m, text=text),
+            self._log_time(),
+            schema_name="mars.fcu.Event",
+            schema=rec.EVENT_SCHEMA,
+        )
+
+    def clock(self, now_wall_s: float, stalls: int) -> None:
+        """``/sim/clock`` once a wall second: both clocks, their ratio, the stall count."""
+        if now_wall_s < self._next_clock_s:
+            return
+        self._next_clock_s = now_wall_s + CLOCK_PERIOD_S
+        wall = now_wall_s - self._wall0_s
+        sim = self.time_usec * 1e-6
+        self.recorder.json(
+            topics.TOPIC_CLOCK,
+            {
+                "time_usec": self.time_usec,
+                "sim_time_s": sim,
+                "wall_time_s": wall,
+                "real_time_factor": sim / wall if wall > 0 else None,
+                "stalls": stalls,
+            },
+            self._log_time(),
+            schema_name="mars.sim.Clock",
+            schema=CLOCK_SCHEMA,
+        )
+
+    def attach(self, name: str, data: bytes, media_type: str) -> None:
+        self.recorder.attach(name, data, media_type, self._log_time())
+
+    def close(self) -> None:
+        self.write_pending()
+        self.recorder.close()
+
+
+CLOCK_SCHEMA = rec.object_schema(
+    "mars.sim.Clock",
+    {
+        "time_usec": "integer",
+        "sim_time_s": "number",
+        "wall_time_s": "number",
+        "real_time_factor": "number",
+        "stalls": "integer",
+    },
+)

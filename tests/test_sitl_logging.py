@@ -1,0 +1,274 @@
+"""The SITL's MCAP log on real runs: topics and rates, byte-exact raw frames, schemas,
+determinism, durability (SIGTERM, SIGKILL + recover) and replay into a pymavlink listener.
+
+One logged flight (a short mission at ``--speed max``) is shared by the read-only checks; the
+kill and determinism tests fly their own.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jsonschema
+import orjson
+import pytest
+from mcap.reader import make_reader
+from pymavlink.dialects.v20 import common as mavlink2
+from sitl_harness import GroundStation, Sitl, mission_item, running_sitl, start_sitl
+
+from logs.raw_frame import decode_raw_frame
+from logs.topics import LOG_EPOCH_NS, NS_PER_S
+
+RATE_HZ = 400
+
+
+def short_mission() -> list[dict[str, float]]:
+    return [
+        mission_item(0, mavlink2.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 2.0),
+        mission_item(1, mavlink2.MAV_CMD_NAV_WAYPOINT, 3.0, 0.0, 2.0, param2=0.5),
+        mission_item(2, mavlink2.MAV_CMD_NAV_LAND, 3.0, 0.0, 0.0),
+    ]
+
+
+def fly(sitl: Sitl, *, capture: bool = False) -> GroundStation:
+    """Upload the short mission, MISSION_START (arms), wait until disarmed after landing."""
+    gcs = GroundStation(sitl)
+    gcs.capture_frames = capture
+    gcs.wait_heartbeat()
+    assert gcs.upload_mission(short_mission()) == mavlink2.MAV_MISSION_ACCEPTED
+    assert gcs.command(mavlink2.MAV_CMD_MISSION_START, 0, 2).result == 0
+    gcs.wait("HEARTBEAT", lambda m: not m.base_mode & 128, timeout_s=90.0, what="disarmed")
+    return gcs
+
+
+def read_all(path: Path) -> tuple[dict[str, list], dict[str, dict[str, str]], list, dict]:
+    """Messages per topic (log_time, data), metadata, attachments, schemas per topic."""
+    by_topic: dict[str, list[tuple[int, bytes]]] = {}
+    schemas: dict[str, tuple[str, bytes, str]] = {}
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            by_topic.setdefault(channel.topic, []).append((message.log_time, message.data))
+            if schema is not None:
+                schemas[channel.topic] = (schema.name, schema.data, channel.message_encoding)
+        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        attachments = [a.name for a in reader.iter_attachments()]
+    return by_topic, metadata, attachments, schemas
+
+
+@pytest.fixture(scope="module")
+def logged_flight(tmp_path_factory: pytest.TempPathFactory):
+    log_dir = tmp_path_factory.mktemp("logged")
+    with running_sitl(log_dir=log_dir, gusts="S2_moderate", seed=3) as sitl:
+        gcs = fly(sitl, capture=True)
+        frames = list(gcs.frames)
+        gcs.close()
+    assert sitl.process.returncode == 0, sitl.errors
+    return sitl.log_path, frames
+
+
+def test_every_topic_is_present_at_its_rate(logged_flight) -> None:
+    path, _ = logged_flight
+    by_topic, metadata, attachments, _ = read_all(path)
+    truth = by_topic["/sim/truth/state"]
+    flight_s = (truth[-1][0] - truth[0][0]) / NS_PER_S
+    assert flight_s > 10.0, flight_s  # the short mission takes ~20 s of simulated time
+    steps = len(truth)
+    # lockstep topics: one message per simulator step (+-1 for the first and last step)
+    assert abs(steps - flight_s * RATE_HZ) <= 2, (steps, flight_s)
+    for topic in ("/sim/env/gust", "/mavlink/raw/fcu_to_sim"):
+        assert abs(len(by_topic[topic]) - steps) <= 2, (topic, len(by_topic[topic]), steps)
+    # the simulator sends four frames per step: truth, odometry, ground truth, IMU
+    assert abs(len(by_topic["/mavlink/raw/sim_to_fcu"]) - 4 * steps) <= 8
+    # controller internals at the control rate while a reference exists (armed, flying)
+    flying = len(by_topic["/fcu/ctrl/ref"])
+    assert flying > 0.5 * steps
+    for topic in (
+        "/fcu/ctrl/xy",
+        "/fcu/ctrl/z",
+        "/fcu/ctrl/yaw",
+        "/fcu/feso/x",
+        "/fcu/feso/y",
+        "/fcu/feso/z",
+        "/fcu/feso/yaw",
+    ):
+        assert len(by_topic[topic]) == flying, (topic, len(by_topic[topic]), flying)
+    # Foxglove views at 50 Hz of simulated time; /tf carries truth, estimate and the static map
+    for topic in ("/viz/pose_truth", "/viz/pose_est"):
+        assert abs(len(by_topic[topic]) - flight_s * 50) <= 3, (topic, len(by_topic[topic]))
+    assert abs(len(by_topic["/tf"]) - 2 * flight_s * 50) <= 6
+    # the GCS link both ways, decoded messages of both ends, events, modes, log, clock
+    assert by_topic["/mavlink/raw/fcu_to_gcs"] and by_topic["/mavlink/raw/gcs_to_fcu"]
+    assert "/mavlink/255/190/MISSION_ITEM_INT" in by_topic
+    assert "/mavlink/1/1/ATTITUDE" in by_topic and "/mavlink/1/25/HEARTBEAT" in by_topic
+    events = [orjson.loads(d) for _, d in by_topic["/fcu/events"]]
+    assert [e["seq"] for e in events if e["kind"] == "item_reached"] == [0, 1, 2]
+    modes = [orjson.loads(d)["mode"] for _, d in by_topic["/fcu/mode"]]
+    assert "AUTO.MISSION" in modes
+    assert any(b"landed" in d for _, d in by_topic["/log"])
+    assert by_topic["/sim/clock"]
+    run = metadata["run"]
+    assert run["seed"] == "3" and run["controller"] == "feso" and run["rate_hz"] == "400"
+    assert int(run["log_epoch_ns"]) == LOG_EPOCH_NS and len(run["config_hash"]) == 64
+    assert run["git_revision"] and run["version"]
+    assert {"gust_profile.json", "parameters.params", "mission-1.json"} <= set(attachments)
+
+
+def test_raw_frames_equal_what_the_gcs_socket_received(logged_flight) -> None:
+    path, received = logged_flight
+    by_topic, _, _, schemas = read_all(path)
+    logged = [decode_raw_frame(data) for _, data in by_topic["/mavlink/raw/fcu_to_gcs"]]
+    assert schemas["/mavlink/raw/fcu_to_gcs"][0] == "mavmcap.RawFrame"
+    assert len(received) > 100
+    # the GCS starts listening a little after the FCU starts sending: what it received is a
+    # contiguous, byte-for-byte equal run of the logged frames
+    start = logged.index(received[0])
+    assert logged[start : start + len(received)] == received
+
+
+def test_json_channels_validate_against_their_schemas(logged_flight) -> None:
+    path, _ = logged_flight
+    by_topic, _, _, schemas = read_all(path)
+    checked = 0
+    for topic, (name, data, encoding) in schemas.items():
+        if encoding != "json":
+            continue
+        validator = jsonschema.Draft202012Validator(orjson.loads(data))
+        messages = by_topic[topic]
+        # every message of low-rate channels, an even sample of the 400 Hz ones
+        stride = max(1, len(messages) // 200)
+        for _, payload in messages[::stride]:
+            errors = list(validator.iter_errors(orjson.loads(payload)))
+            assert not errors, f"{topic} ({name}): {errors[0].message}"
+            checked += 1
+    assert checked > 1000
+
+
+def _flight_payloads(path: Path, topic: str) -> list[dict]:
+    """The topic's records from lift-off (flight clock > 0), without the absolute stamps."""
+    by_topic, _, _, _ = read_all(path)
+    records = [orjson.loads(d) for _, d in by_topic[topic]]
+    for record in records:
+        record.pop("time_usec", None)
+        record.pop("step", None)
+    return [r for r in records if r.get("t_s", 0.0) > 0.0]
+
+
+def test_same_seed_same_truth_and_controller_messages(tmp_path: Path) -> None:
+    paths = []
+    for run in range(2):
+        log_dir = tmp_path / f"run{run}"
+        with running_sitl(log_dir=log_dir, gusts="S2_moderate", seed=11) as sitl:
+            fly(sitl).close()
+        paths.append(sitl.log_path)
+    for topic in ("/sim/truth/state", "/sim/env/gust", "/fcu/ctrl/xy", "/fcu/feso/x"):
+        first, second = (_flight_payloads(p, topic) for p in paths)
+        assert len(first) > 4000, (topic, len(first))
+        n = min(len(first), len(second))
+        # the runs differ only in how long they sat after touchdown before being stopped
+        assert abs(len(first) - len(second)) < 5 * RATE_HZ
+        assert first[:n] == second[:n], topic
+
+
+def test_sigterm_leaves_a_complete_file(tmp_path: Path) -> None:
+    sitl = start_sitl(log_dir=tmp_path, speed="1")
+    time.sleep(2.0)
+    assert sitl.stop() == 0
+    with sitl.log_path.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None and summary.statistics.message_count > 0
+
+
+def test_sigkill_loses_at_most_the_last_1_5_s(tmp_path: Path) -> None:
+    sitl = start_sitl(log_dir=tmp_path, speed="max", gusts="S2_moderate")
+    gcs = GroundStation(sitl)
+    try:
+        gcs.wait_heartbeat()
+        assert gcs.upload_mission(short_mission()) == mavlink2.MAV_MISSION_ACCEPTED
+        assert gcs.command(mavlink2.MAV_CMD_MISSION_START, 0, 2).result == 0
+        # fly ~5 s of simulated time, then kill the FCU (the process writing the log)
+        last = gcs.wait(
+            "ATTITUDE", lambda m: m.time_boot_ms > 5000, timeout_s=30.0, what="5 s flown"
+        )
+        fcu = subprocess.run(
+            ["pgrep", "-f", "--", f"-m fcu --sysid=.*--sim-port={sitl.ports.sim}"],
+            capture_output=True,
+            text=True,
+        )
+        pids = [int(p) for p in fcu.stdout.split()]
+        assert len(pids) == 1, f"expected the one FCU child, found {pids}"
+        last = gcs.wait("ATTITUDE", timeout_s=2.0, what="the last attitude before the kill")
+        os.kill(pids[0], signal.SIGKILL)
+        killed_at_ms = last.time_boot_ms
+    finally:
+        gcs.close()
+        sitl.stop()
+    recovered = tmp_path / "recovered.mcap"
+    done = subprocess.run(
+        [sys.executable, "-m", "logs.cli", "recover", str(sitl.log_path), "-o", str(recovered)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 0, done.stderr
+    by_topic, _, _, _ = read_all(recovered)
+    last_truth_s = (by_topic["/sim/truth/state"][-1][0] - LOG_EPOCH_NS) / NS_PER_S
+    lost_s = killed_at_ms / 1000.0 - last_truth_s
+    assert lost_s <= 1.5, f"recovered up to {last_truth_s:.2f} s, killed at >= {killed_at_ms} ms"
+
+
+def test_replay_reproduces_the_gcs_link_at_the_requested_speed(logged_flight) -> None:
+    path, _ = logged_flight
+    by_topic, _, _, _ = read_all(path)
+    logged = by_topic["/mavlink/raw/fcu_to_gcs"]
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.bind(("127.0.0.1", 0))
+    listener.settimeout(0.5)
+    port = listener.getsockname()[1]
+    start_s = 2.0
+    first_kept = next(i for i, (t, _) in enumerate(logged) if t >= logged[0][0] + start_s * 1e9)
+    expected = [decode_raw_frame(d) for _, d in logged[first_kept:]]
+    span_s = (logged[-1][0] - logged[first_kept][0]) / NS_PER_S
+    speed = 4.0
+    replay = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "logs.cli",
+            "replay",
+            str(path),
+            "--to",
+            f"udpout:127.0.0.1:{port}",
+            "--speed",
+            f"{speed:g}",
+            "--start",
+            f"{(logged[0][0] - LOG_EPOCH_NS) / NS_PER_S + start_s:.6f}",
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    got: list[bytes] = []
+    stamps: list[float] = []
+    deadline = time.monotonic() + span_s / speed + 20.0
+    while len(got) < len(expected) and time.monotonic() < deadline:
+        try:
+            data, _ = listener.recvfrom(65535)
+        except TimeoutError:
+            if replay.poll() is not None:
+                break
+            continue
+        got.append(data)
+        stamps.append(time.monotonic())
+    replay.wait(20)
+    listener.close()
+    assert replay.returncode == 0, replay.stderr.read() if replay.stderr else ""
+    assert got == expected  # in order, byte for byte
+    wall = stamps[-1] - stamps[0]
+    assert math.isclose(wall, span_s / speed, rel_tol=0.05), (wall, span_s / speed)
