@@ -21,9 +21,9 @@ from fcu.simulation import SimulationConfig, SimulationReport, simulate
 from fcu.trajectory import TrajectoryError, resolve_trajectory
 from logs.recorder import Recorder
 from logs.run_metadata import run_metadata
-from sim_bridge.app import parse_speed
 from sim_bridge.gust_profile import GustProfile, GustProfileError, resolve_gust_profile
 from sim_bridge.ports import VehiclePorts, instance_ports
+from sim_bridge.speed_factor import parse_speed
 
 DEFAULT_GUSTS = "S2_moderate"
 EXIT_BAD_INPUT = 2

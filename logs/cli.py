@@ -17,23 +17,12 @@ from pathlib import Path
 
 from logs.reader import LogError, open_log, recover_log
 from logs.topics import LINK_ENDS, NS_PER_S, NS_PER_USEC, log_time_ns, sim_time_s
+from sim_bridge.speed_factor import parse_speed
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 PROG = "mars-logs"
-
-
-def _speed(text: str) -> float | None:
-    if text == "max":
-        return None
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number or 'max', got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive speed factor, got {text!r}")
-    return value
 
 
 def _seconds(text: str) -> float:
@@ -81,7 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rep.add_argument(
         "--speed",
-        type=_speed,
+        type=parse_speed,
         default=1.0,
         metavar="K",
         help="log seconds per wall second (default 1); 'max' sends unpaced",

@@ -24,13 +24,13 @@ from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
+from logs.raw_frame import decode_raw_frame
 from logs.topics import NS_PER_S, RAW_MESSAGE_ENCODING, RAW_PREFIX, RAW_SCHEMA_NAME
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 # Errors a damaged file raises while being read: a clean cut (EndOfFile, an McapError), a cut
 # inside a fixed-size field (struct.error), garbage lengths or strings (ValueError, Unicode).
 READ_ERRORS = (McapError, struct.error, ValueError, EOFError, OSError, MemoryError)
-RAW_FIELD_TAG = 0x0A  # protobuf field 1, wire type 2 (length-delimited)
 
 
 class LogError(Exception):
@@ -405,47 +405,13 @@ def decode_json(data: bytes) -> Any:
         raise LogError(f"a JSON message does not parse ({exc})") from exc
 
 
-def _varint(value: int) -> bytes:
-    out = bytearray()
-    while True:
-        byte = value & 0x7F
-        value >>= 7
-        if value:
-            out.append(byte | 0x80)
-        else:
-            out.append(byte)
-            return bytes(out)
-
-
-def encode_raw_frame(frame: bytes) -> bytes:
-    """``mavmcap.RawFrame { bytes data = 1; }`` holding one MAVLink frame."""
-    return bytes([RAW_FIELD_TAG]) + _varint(len(frame)) + frame
-
-
 def raw_frame_payload(data: bytes) -> bytes:
-    """The MAVLink frame inside a ``mavmcap.RawFrame`` message (inverse of
-    :func:`encode_raw_frame`); :class:`LogError` if the payload is not one."""
-    if not data:
-        return b""  # proto3 leaves an empty field out
-    if data[0] != RAW_FIELD_TAG:
-        raise LogError(f"a raw-frame message starts with 0x{data[0]:02X}, not field 1 (0x0A)")
-    length = 0
-    shift = 0
-    index = 1
-    while True:
-        if index >= len(data) or shift > 63:
-            raise LogError("a raw-frame message has a truncated length prefix")
-        byte = data[index]
-        index += 1
-        length |= (byte & 0x7F) << shift
-        shift += 7
-        if not byte & 0x80:
-            break
-    if index + length != len(data):
-        raise LogError(
-            f"a raw-frame message declares {length} bytes but carries {len(data) - index}"
-        )
-    return bytes(data[index:])
+    """The MAVLink frame inside a ``mavmcap.RawFrame`` message; :class:`LogError` if the
+    payload is not one (the codec itself is :mod:`logs.raw_frame`)."""
+    try:
+        return decode_raw_frame(data)
+    except ValueError as exc:
+        raise LogError(f"a raw-frame message is malformed: {exc}") from None
 
 
 # --- recovery -------------------------------------------------------------------------------

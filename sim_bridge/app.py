@@ -24,23 +24,11 @@ from sim_bridge.param_server import ParameterServer
 from sim_bridge.ports import instance_ports
 from sim_bridge.sim_core import SimCore
 from sim_bridge.sim_params import SimParams
+from sim_bridge.speed_factor import parse_speed
 from sim_bridge.stop_signal import stop_on_signals
 from sim_bridge.vehicle import VehicleParams
 
 EXIT_BAD_INPUT = 2
-
-
-def parse_speed(text: str) -> float | None:
-    """``max`` -> None (as fast as possible); else a positive finite factor."""
-    if text.strip().lower() == "max":
-        return None
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"speed must be a number or 'max', got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"speed must be positive and finite, got {text!r}")
-    return value
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -18,11 +18,11 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 from pymavlink.dialects.v20 import common as mavlink2
 
+from logs.raw_frame import encode_raw_frame
 from logs.reader import (
     LogError,
     _iter_streaming,
     decode_json,
-    encode_raw_frame,
     open_log,
     raw_frame_payload,
 )
