@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import logging
 import math
 import socket
 import sys
@@ -129,6 +130,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     if flight_log is not None:
         flight_log.attach("parameters.params", parameter_file(node, system_id), "text/plain")
+        root = logging.getLogger()
+        root.setLevel(logging.INFO)
+        root.addHandler(flight_log.python_log_handler())
+        logging.getLogger("fcu").info("flight log %s opened", args.log)
     print(
         f"fcu: system {system_id}; GCS link udp {args.bind}:{links.gcs.local_port} -> {gcs_remote};"
         f" API link udp {args.bind}:{links.api.local_port} -> {api_remote};"

@@ -9,6 +9,7 @@ handling to :class:`logs.recorder.Recorder`. Nothing here reads the wall clock e
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Mapping, Sequence
 
@@ -221,6 +222,30 @@ class FlightLog:
             schema_name=fox.SCHEMA_LOG,
             schema=fox.LOG_SCHEMA,
         )
+
+    def python_log_handler(self) -> logging.Handler:
+        """A ``logging`` handler that puts the process's Python log records on ``/log``."""
+        flight_log = self
+
+        class _ToFlightLog(logging.Handler):
+            def emit(self, record: logging.LogRecord) -> None:
+                log_time = flight_log._log_time()
+                flight_log.recorder.json(
+                    topics.TOPIC_LOG,
+                    fox.log_entry(
+                        log_time,
+                        fox.log_level_from_python(record.levelno),
+                        self.format(record),
+                        record.name,
+                        record.pathname,
+                        record.lineno,
+                    ),
+                    log_time,
+                    schema_name=fox.SCHEMA_LOG,
+                    schema=fox.LOG_SCHEMA,
+                )
+
+        return _ToFlightLog(level=logging.INFO)
 
     def mode(self, t_s: float, armed: bool, mode: str, landed_state: int) -> None:
         """Arming, flight mode and landed state, recorded when one of them changes."""

@@ -112,7 +112,8 @@ def test_every_topic_is_present_at_its_rate(logged_flight) -> None:
     assert [e["seq"] for e in events if e["kind"] == "item_reached"] == [0, 1, 2]
     modes = [orjson.loads(d)["mode"] for _, d in by_topic["/fcu/mode"]]
     assert "AUTO.MISSION" in modes
-    assert any(b"landed" in d for _, d in by_topic["/log"])
+    assert any(b"landed" in d for _, d in by_topic["/log"])  # a STATUSTEXT
+    assert any(b"flight log" in d and b'"name":"fcu"' in d for _, d in by_topic["/log"])
     assert by_topic["/sim/clock"]
     run = metadata["run"]
     assert run["seed"] == "3" and run["controller"] == "feso" and run["rate_hz"] == "400"
