@@ -391,6 +391,8 @@ class FcuNode:
                 return
             self.nav = nav
         elif kind == "HIL_SENSOR":
+            if self._stepped_usec is None:
+                self.router.learn(msg, self.links.hil)  # the simulator, reachable from now on
             now = time.perf_counter()
             if self.sim_watch.seen(now):
                 self.status(mavlink2.MAV_SEVERITY_NOTICE, "simulator data regained")

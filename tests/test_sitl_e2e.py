@@ -308,7 +308,12 @@ def test_in_flight_telemetry_and_ctrl_type_refused(gcs: GroundStation) -> None:
 
 
 def test_simulator_parameters_reached_through_the_fcu(gcs: GroundStation) -> None:
-    # the simulator is component 25 behind the FCU's HIL link; routing forwards both ways
+    # the simulator is component 25 behind the FCU's HIL link; routing forwards both ways.
+    # As a GCS does, discover the component (its forwarded heartbeat) before addressing it:
+    # a message for a component nobody has seen yet is dropped (MAVLink routing).
+    gcs.wait(
+        "HEARTBEAT", timeout_s=5.0, what="the simulator's forwarded heartbeat", from_component=25
+    )
     gcs.mav.param_request_read_send(1, 25, b"SIM_ACC_RND", -1)
     value = gcs.wait(
         "PARAM_VALUE",
