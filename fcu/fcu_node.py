@@ -26,7 +26,7 @@ import orjson
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fcu import commander as cmd
-from fcu.commander import ArmCheck, Commander, CommandRequest
+from fcu.commander import ArmCheck, Commander, CommandOutcome, CommandRequest
 from fcu.control_loop import IDLE, ControlLoop, LoopOutput
 from fcu.failsafe import LinkWatch
 from fcu.fcu_params import (
@@ -330,6 +330,7 @@ class FcuNode:
         return self.counters
 
     def _internal_error(self, kind: str, exc: Exception) -> None:
+        """Count and report a failure (with its traceback on stderr); the FCU goes on."""
         self.counters.handler_errors += 1
         traceback.print_exception(exc, file=sys.stderr)
         self.status(mavlink2.MAV_SEVERITY_ERROR, f"internal error on {kind}: {type(exc).__name__}")
@@ -489,7 +490,11 @@ class FcuNode:
             )
             request = CommandRequest(msg.command, tuple(map(float, params)))
         nav = self.nav or VehicleState.hover((0.0, 0.0, 0.0))
-        outcome = self.commander.handle(self.t_s, nav, request)
+        try:
+            outcome = self.commander.handle(self.t_s, nav, request)
+        except Exception as exc:  # the GCS is told FAILED instead of waiting for a timeout
+            self._internal_error(kind, exc)
+            outcome = CommandOutcome(cmd.FAILED)
         if self.commander.armed and self._epoch_usec is None:
             self._epoch_usec = self.time_usec
         link.send(

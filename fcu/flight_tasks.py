@@ -290,15 +290,19 @@ class BrakeTask:
             if duration > _BRAKE_SEARCH_SPAN * first_feasible_s:
                 break
             candidate = _brake_polynomials(rows, duration)
+            shifted = False
             if along is not None and _yaw_violation(candidate, duration, limits) == 0.0:
                 shift = _shortest_stop_shift(candidate, duration, along, acc_plan)
                 if shift is not None:
+                    shifted = True
                     candidate[:3] += np.outer(shift * along, _SMOOTHSTEP)
                     distance = float((candidate[:3].sum(axis=1) - rows[:3, 0]) @ along)
                     first_feasible_s = min(first_feasible_s, duration)
                     if shortest is None or distance < shortest[0] - 1e-9:
                         shortest = (distance, duration, candidate)
-            elif shortest is None:
+            # no shortest stop at this duration (none exists, or yaw is over its limit): keep
+            # the least violating plain brake as the fallback
+            if not shifted and shortest is None:
                 violation = _brake_violation(candidate, duration, v0, limits)
                 if best is None or violation < best[0]:
                     best = (violation, duration, candidate)

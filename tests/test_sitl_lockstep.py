@@ -47,7 +47,7 @@ def stop(child: Child) -> str:
     """Stop the child (also when frozen) and return everything it printed."""
     child.process.send_signal(signal.SIGCONT)
     stop_child(child)
-    time.sleep(0.1)  # the output pump reads the last lines
+    child.drain()  # the output pumps read to the end
     return "\n".join(child.lines)
 
 
@@ -232,7 +232,9 @@ def test_no_gcs_loss_failsafe_without_a_gcs_ever_seen() -> None:
         mission = [mission_item(0, mavlink2.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 2.0)]
         assert gcs.upload_mission(mission) == mavlink2.MAV_MISSION_ACCEPTED
         assert gcs.command(mavlink2.MAV_CMD_MISSION_START, 0, 0).result == 0
-        time.sleep(1.0)
+        end = time.monotonic() + 1.0  # keep reading: a full socket buffer would drop the ACK
+        while time.monotonic() < end:
+            gcs.receive(0.1)
         assert gcs.set_mode(4, 3).result == 0
         end = time.monotonic() + 7.0  # beyond FS_GCS_TIMEOUT (5 s) of wall time
         while time.monotonic() < end:
