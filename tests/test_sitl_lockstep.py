@@ -188,8 +188,12 @@ def test_same_seed_same_flight(tmp_path: Path) -> None:
     assert mismatch is None, (
         f"flights differ at flight step {mismatch}: {a[mismatch]} / {b[mismatch]}"
     )
-    # after touchdown the runs may differ in how long they sat before being stopped
-    assert abs(len(a) - len(b)) < 400 * 5
+    # The runs differ only in how long they sat after touchdown before the test stopped them
+    # (wall-clock dependent), so what matters is that the compared part holds the whole flight:
+    # it must reach the touchdown (back on the ground, z = 0, after climbing above 1 m).
+    heights = [float(row.split(",")[3]) for row in a[:n]]
+    climbed = next(k for k, z in enumerate(heights) if z > 1.0)
+    assert any(z == 0.0 for z in heights[climbed:]), "the compared part ends before touchdown"
 
 
 def test_sigterm_stops_both_processes() -> None:

@@ -169,13 +169,20 @@ def test_same_seed_same_truth_and_controller_messages(tmp_path: Path) -> None:
         with running_sitl(log_dir=log_dir, gusts="S2_moderate", seed=11) as sitl:
             fly(sitl).close()
         paths.append(sitl.log_path)
+    # The runs differ only in how long they sat after touchdown before being stopped (wall
+    # clock), so each topic is compared over the common part, which must reach the touchdown.
+    truth = [_flight_payloads(p, "/sim/truth/state") for p in paths]
+    common = truth[0][: min(map(len, truth))]
+    climbed = next(k for k, r in enumerate(common) if r["pos_enu_m"][2] > 1.0)
+    landed = next(k for k in range(climbed, len(common)) if common[k]["pos_enu_m"][2] == 0.0)
+    touchdown_s = common[landed]["t_s"]
     for topic in ("/sim/truth/state", "/sim/env/gust", "/fcu/ctrl/xy", "/fcu/feso/x"):
         first, second = (_flight_payloads(p, topic) for p in paths)
         assert len(first) > 4000, (topic, len(first))
         n = min(len(first), len(second))
-        # the runs differ only in how long they sat after touchdown before being stopped
-        assert abs(len(first) - len(second)) < 5 * RATE_HZ
         assert first[:n] == second[:n], topic
+        # the controller records stop at touchdown + disarm, within a second of it
+        assert first[n - 1]["t_s"] >= touchdown_s - 1.0, (topic, first[n - 1]["t_s"])
 
 
 def test_sigterm_leaves_a_complete_file(tmp_path: Path) -> None:
