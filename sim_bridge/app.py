@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import argparse
 import math
+import shutil
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from sim_bridge.ftp_server import FtpServer
 from sim_bridge.gc_tuning import settle_after_startup
 from sim_bridge.geodesy import LocalTangentPlane
 from sim_bridge.gust_profile import GustProfileError, resolve_gust_profile
@@ -42,6 +45,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bind", default=LOOPBACK, help="address to bind (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=None, help="HIL port (default 4560+instance)")
     p.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
+    p.add_argument(
+        "--gust-dir",
+        type=Path,
+        default=None,
+        help="the folder FTP uploads of gust profiles go to (default: a fresh temporary one)",
+    )
     p.add_argument(
         "--send-truth",
         action="store_true",
@@ -81,6 +90,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.truth_csv is not None:
         server.truth_rows = []
     server.send_truth = args.send_truth
+    own_gust_dir = args.gust_dir is None  # a temporary folder is removed at exit
+    gust_dir = args.gust_dir or Path(tempfile.mkdtemp(prefix="mars-sitl-gusts-"))
+    try:
+        gust_dir.mkdir(parents=True, exist_ok=True)
+        (gust_dir / "active.json").write_text(profile.to_json())
+        server.ftp = FtpServer(gust_dir, on_written=server.gust_file_written)
+    except OSError as exc:
+        print(f"sim_bridge: cannot use the gust folder {gust_dir}: {exc.strerror}", file=sys.stderr)
+        link.close()
+        return EXIT_BAD_INPUT
     print(f"sim_bridge: HIL on udp {args.bind}:{link.local_port}", flush=True)
     settle_after_startup()
     print("ready", flush=True)
@@ -98,6 +117,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             flush=True,
         )
     link.close()
+    if own_gust_dir:
+        shutil.rmtree(gust_dir, ignore_errors=True)
     if server.truth_rows is not None:
         try:
             write_truth_csv(args.truth_csv, server.truth_rows)

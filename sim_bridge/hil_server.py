@@ -24,12 +24,15 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
 from sim_bridge import hil_codec
 from sim_bridge.actuators import ActuatorCommands, clamp_commands
+from sim_bridge.ftp_server import FtpServer
 from sim_bridge.geodesy import LocalTangentPlane
+from sim_bridge.gust_profile import GustProfileError, parse_gust_profile_json
 from sim_bridge.mavlink_link import UdpLink
 from sim_bridge.param_server import ParameterServer
 from sim_bridge.param_service import PARAM_MESSAGES, addressed_to, handle_param_message
@@ -79,6 +82,7 @@ class HilServer:
         self._liftoff_wall_s: float | None = None
         self.truth_rows: list[tuple[float, ...]] | None = None  # set to a list to record
         self.send_truth = False  # add SIM_TRUTH to every step's datagram (the run is logged)
+        self.ftp: FtpServer | None = None  # the gust folder, when the process serves one
 
     def _record(self) -> None:
         """One ground-truth row per integrated step: step, time, flight time, 12 states."""
@@ -162,8 +166,12 @@ class HilServer:
             self.status(mavlink2.MAV_SEVERITY_ERROR, f"sim error on {msg.get_type()}")
 
     def _serve(self, msg: mavlink2.MAVLink_message) -> None:
-        """Parameters of the SIM_* table."""
-        if msg.get_type() not in PARAM_MESSAGES:
+        """Parameters of the SIM_* table and the gust folder's FTP service."""
+        kind = msg.get_type()
+        if kind == "FILE_TRANSFER_PROTOCOL":
+            self._ftp(msg)
+            return
+        if kind not in PARAM_MESSAGES:
             return
         if not addressed_to(msg, self.system_id, SIM_COMPONENT_ID):
             return
@@ -174,6 +182,31 @@ class HilServer:
             self.status(mavlink2.MAV_SEVERITY_WARNING, f"sim: {reply.refusal}")
         if reply.changed is not None:
             self.core.set_params(self.params.table(SimParams))
+
+    def _ftp(self, msg: mavlink2.MAVLink_message) -> None:
+        """FTP for the gust folder; the reply goes to the requester's own ids (§4.2)."""
+        if self.ftp is None or msg.target_component != SIM_COMPONENT_ID:
+            return
+        if msg.target_system not in (0, self.system_id):
+            return
+        requester = (msg.get_srcSystem(), msg.get_srcComponent())
+        reply = self.ftp.handle_payload(msg.payload, requester)
+        self.link.send(
+            mavlink2.MAVLink_file_transfer_protocol_message(0, requester[0], requester[1], reply)
+        )
+
+    def gust_file_written(self, path: Path, data: bytes) -> str | None:
+        """A file closed in the gust folder: a ``.json`` profile is validated and applied."""
+        if path.suffix.lower() != ".json":
+            return None  # stored as it is (notes, CSV); only profiles change the wind
+        try:
+            profile = parse_gust_profile_json(data, path.name)
+        except GustProfileError as exc:
+            self.status(mavlink2.MAV_SEVERITY_WARNING, f"gusts refused: {exc}")
+            return str(exc)
+        self.core.set_gust_profile(profile)
+        self.status(mavlink2.MAV_SEVERITY_INFO, f"gust profile {path.name} applied")
+        return None
 
     # ---- the loop ---------------------------------------------------------------------------
 

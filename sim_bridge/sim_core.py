@@ -63,8 +63,10 @@ class SimCore:
         self.rate_hz = rate_hz
         self.dt_s = 1.0 / rate_hz
         self.vehicle = vehicle
-        rng_gusts, rng_nav, self._rng_imu = rng.spawn(3)
-        self.gusts = GustModel(gust_profile, self.dt_s, rng_gusts)
+        self._rng_gusts, rng_nav, self._rng_imu = rng.spawn(3)
+        self.gusts = GustModel(gust_profile, self.dt_s, self._rng_gusts)
+        self.gust_profile = gust_profile
+        self._gust_origin_step: int | None = None  # a profile applied in flight starts here
         self.navigation = NavigationError(
             sim.nav_sigma_m, sim.nav_bandwidth_rad_s, sim.nav_white_m, self.dt_s, rng_nav
         )
@@ -79,6 +81,24 @@ class SimCore:
     def set_params(self, sim: SimParams) -> None:
         """New sensor settings (from PARAM_SET); the noise stream continues."""
         self.imu = Imu(sim, self._rng_imu, gravity_mps2=self.vehicle.gravity_mps2)
+
+    def set_gust_profile(self, profile: GustProfile) -> None:
+        """Fly in ``profile`` from the next step on.
+
+        Before lift-off it simply replaces the bundled one (its clock still starts at lift-off,
+        so the flight stays reproducible); in flight its t = 0 is the next step, so its events
+        happen that long after the upload. Its turbulence draws continue the gust stream.
+        """
+        self.gusts = GustModel(profile, self.dt_s, self._rng_gusts)
+        self.gust_profile = profile
+        # this step's observation (and wind) may already be out: the new profile starts next
+        self._gust_origin_step = self.step + 1 if self.liftoff_step is not None else None
+
+    def gust_time_s(self, step: int) -> float:
+        """The gust profile's clock: the flight clock, or time since an in-flight upload."""
+        if self._gust_origin_step is None:
+            return self.flight_time_s(step)
+        return max(0, step - self._gust_origin_step) * self.dt_s
 
     def flight_time_s(self, step: int) -> float:
         """The environment's clock at ``step``: 0 until lift-off, then seconds since."""
@@ -97,7 +117,7 @@ class SimCore:
         t_s = self.flight_time_s(self.step)
         time_usec = self.time_usec(self.step)
         truth = self.plant.state
-        wind = self.gusts.wind_at(t_s, truth.pos_enu_m)
+        wind = self.gusts.wind_at(self.gust_time_s(self.step), truth.pos_enu_m)
         acc = self.plant.last_acc_enu_mps2  # of the step that led here (the IMU's last sample)
         obs = Observation(
             step=self.step,
