@@ -55,7 +55,7 @@ from fcu.navigator import CurrentChanged, ItemReached, Navigator, NavigatorOutpu
 from fcu.telemetry_messages import TelemetrySnapshot, build
 from fcu.telemetry_streams import StreamScheduler
 from sim_bridge import hil_codec
-from sim_bridge.geodesy import LocalTangentPlane, to_degE7
+from sim_bridge.geodesy import LocalTangentPlane
 from sim_bridge.mavlink_link import Router, UdpLink, message_target
 from sim_bridge.param_server import ParameterServer
 from sim_bridge.param_service import PARAM_MESSAGES, addressed_to, handle_param_message
@@ -675,7 +675,3 @@ class FcuNode:
             f"failsafe: GCS link lost {silence:g} s, {mode.px4_name}"
             + (f" refused: {refusal}" if refusal else ""),
         )
-
-
-def home_degE7(ltp: LocalTangentPlane) -> tuple[int, int]:
-    return (to_degE7(ltp.home.lat_deg, kind="lat"), to_degE7(ltp.home.lon_deg, kind="lon"))

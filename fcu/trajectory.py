@@ -39,6 +39,7 @@ from fcu.trajectory_base import (
 from fcu.trajectory_figure8 import FigureEight
 from fcu.trajectory_waypoints import Waypoint, WaypointTrajectory
 from sim_bridge.state import Vec3
+from sim_bridge.strict_json import DuplicateKeyError, unique_keys
 
 __all__ = [
     "FORMAT_NAME",
@@ -184,15 +185,6 @@ def trajectory_to_obj(trajectory: WaypointTrajectory) -> dict[str, object]:
     }
 
 
-def _no_duplicate_keys(pairs: list[tuple[str, object]]) -> dict[str, object]:
-    obj: dict[str, object] = {}
-    for key, value in pairs:
-        if key in obj:
-            raise TrajectoryError(f"{key}: duplicate key in a JSON object")
-        obj[key] = value
-    return obj
-
-
 def load_trajectory(path: str | os.PathLike[str]) -> WaypointTrajectory:
     """Read a trajectory file; every error is a :class:`TrajectoryError` naming the file."""
     try:
@@ -204,8 +196,10 @@ def load_trajectory(path: str | os.PathLike[str]) -> WaypointTrajectory:
     except UnicodeDecodeError as exc:
         raise TrajectoryError(f"{path}: trajectory file is not UTF-8 text") from exc
     try:
-        obj = json.loads(text, object_pairs_hook=_no_duplicate_keys)
+        obj = json.loads(text, object_pairs_hook=unique_keys)
         return parse_trajectory(obj)
+    except DuplicateKeyError as exc:
+        raise TrajectoryError(f"{path}: {exc.key}: duplicate key in a JSON object") from exc
     except json.JSONDecodeError as exc:
         raise TrajectoryError(
             f"{path}: invalid JSON at line {exc.lineno} column {exc.colno} ({exc.msg})"

@@ -29,6 +29,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fcu.mission import GLOBAL_FRAMES, MissionItem, validate_mission
 from sim_bridge.geodesy import DEGE7_PER_DEG, GeoPoint, to_degE7
+from sim_bridge.strict_json import DuplicateKeyError, unique_keys
 
 MAX_FILE_BYTES = 1_000_000  # a 500-item mission is ~60 kB as .plan; larger is not a mission
 WPL_HEADER = "QGC WPL 110"
@@ -95,15 +96,6 @@ def _home_point(lat: float, lon: float, alt: float) -> GeoPoint:
 # --- QGroundControl .plan ----------------------------------------------------------------------
 
 
-def _reject_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    obj: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in obj:
-            raise ValueError(f"duplicate key {key!r}")
-        obj[key] = value
-    return obj
-
-
 def _reject_constant(token: str) -> float:
     raise ValueError(f"{token} is not valid JSON")
 
@@ -126,9 +118,13 @@ def parse_plan(text: str, name: str = "<plan>") -> MissionFile:
     try:
         doc = json.loads(
             text.lstrip("\ufeff"),
-            object_pairs_hook=_reject_duplicates,
+            object_pairs_hook=unique_keys,
             parse_constant=_reject_constant,
         )
+    except DuplicateKeyError as exc:
+        raise MissionFileError(
+            f"{name} is not valid plan JSON: duplicate key {exc.key!r}"
+        ) from None
     except ValueError as exc:  # json.JSONDecodeError is a ValueError
         raise MissionFileError(f"{name} is not valid plan JSON: {exc}") from None
     except RecursionError:

@@ -21,6 +21,8 @@ from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any
 
+from sim_bridge.strict_json import DuplicateKeyError, unique_keys
+
 Vec3 = tuple[float, float, float]
 
 FORMAT = "mars-gust-profile"
@@ -346,22 +348,14 @@ def parse_gust_profile(obj: Any) -> GustProfile:
     )
 
 
-def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    obj: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in obj:
-            # json would silently keep the last one; a doubled key is almost always a mistake
-            raise GustProfileError(f"key {key!r} appears twice in one JSON object", key)
-        obj[key] = value
-    return obj
-
-
 def parse_gust_profile_json(text: str | bytes, source: str = "<json>") -> GustProfile:
     """Decode and validate JSON text; errors name ``source`` (e.g. the file name)."""
     try:
         if isinstance(text, bytes):
             text = text.decode("utf-8")
-        obj = json.loads(text, object_pairs_hook=_no_duplicate_keys)
+        obj = json.loads(text, object_pairs_hook=unique_keys)
+    except DuplicateKeyError as exc:
+        raise GustProfileError(f"gust profile {source}: {exc}", exc.key) from exc
     except UnicodeDecodeError as exc:
         raise GustProfileError(f"gust profile {source}: is not UTF-8 text ({exc.reason})") from exc
     except json.JSONDecodeError as exc:

@@ -453,7 +453,7 @@ def test_takeoff_reposition_and_forced_disarm(gcs: GroundStation) -> None:
     )
     ack = gcs.wait("COMMAND_ACK", lambda m: m.command == 192, timeout_s=5.0, what="reposition ACK")
     assert ack.result == mavlink2.MAV_RESULT_ACCEPTED
-    there = gcs.wait(
+    gcs.wait(
         "LOCAL_POSITION_NED",
         lambda m: (
             math.dist((m.y, m.x, -m.z), (3.0, 2.0, 4.0)) < 0.05 and math.hypot(m.vx, m.vy) < 0.02
@@ -461,7 +461,8 @@ def test_takeoff_reposition_and_forced_disarm(gcs: GroundStation) -> None:
         timeout_s=40.0,
         what="at rest at the reposition target within 5 cm",
     )
-    assert there is not None
+    # PX4's reposition ends holding at the target
+    gcs.wait("HEARTBEAT", in_mode(FlightMode.HOLD), timeout_s=5.0, what="HOLD at the target")
 
     ack = gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0)
     assert ack.result == mavlink2.MAV_RESULT_DENIED
@@ -499,7 +500,6 @@ def test_mission_in_mixed_frames_from_a_set_current_item(gcs: GroundStation) -> 
         global_abs,
         {**mission_item(5, mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0.0, 0.0, 0.0), "x": 0, "y": 0},
     ]
-    mission[3]["frame"] = mavlink2.MAV_FRAME_MISSION
     assert gcs.upload_mission(mission) == mavlink2.MAV_MISSION_ACCEPTED
     gcs.mav.mission_set_current_send(1, 1, 1)
     gcs.wait("MISSION_CURRENT", lambda m: m.seq == 1, timeout_s=3.0, what="current item 1")
