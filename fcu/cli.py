@@ -7,21 +7,33 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
-from collections.abc import Callable, Sequence
+import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
 from fcu.controllers import CONTROLLERS
 from fcu.flight_log import FlightLog
-from fcu.launcher import LaunchError, run_sitl
+from fcu.fly_report import fly_report, format_fly_report
+from fcu.launcher import LaunchError, death_sentence, run_sitl, sitl_children
 from fcu.simulation import SimulationConfig, SimulationReport, simulate
 from fcu.trajectory import TrajectoryError, resolve_trajectory
+from gcs.fly import DEFAULT_FLIGHT_TIMEOUT_S, DEFAULT_MISSION_PATH, fly_mission
+from gcs.link import GcsError, GcsLink
+from gcs.mission_files import MissionFileError, check_mission, load_mission_file
 from logs.recorder import Recorder
 from logs.run_metadata import run_metadata
-from sim_bridge.gust_profile import GustProfile, GustProfileError, resolve_gust_profile
+from sim_bridge import arg_types
+from sim_bridge.gust_profile import (
+    BUNDLED_PROFILES,
+    CALM_NAMES,
+    GustProfile,
+    GustProfileError,
+    bundled_profile_path,
+    resolve_gust_profile,
+)
 from sim_bridge.ports import VehiclePorts, instance_ports
 from sim_bridge.speed_factor import parse_speed
 
@@ -29,30 +41,11 @@ DEFAULT_GUSTS = "S2_moderate"
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
 EXIT_LAUNCH_FAILED = 1
+EXIT_MISSION_FAILED = 4
 
 
 class CliError(Exception):
     """A user error: printed as one sentence, exit code 2."""
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text!r}")
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"the seed must be >= 0, got {value}")
-    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -81,14 +74,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument(
         "--duration",
-        type=_positive_float,
+        type=arg_types.positive_float,
         default=None,
         help="simulated seconds (default: 60 for figure8, else the trajectory's end)",
     )
-    sim.add_argument("--rate", type=_positive_float, default=400.0, help="step rate in Hz")
+    sim.add_argument("--rate", type=arg_types.positive_float, default=400.0, help="step rate in Hz")
     sim.add_argument(
         "--seed",
-        type=_seed,
+        type=arg_types.seed,
         default=None,
         help="random seed (default: the gust profile's own seed, else 0)",
     )
@@ -101,27 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--report", type=Path, default=None, help="also write the report as JSON")
     add_log_arguments(sim)
     add_run_parser(sub)
+    add_fly_parser(sub)
     return parser
-
-
-def _whole_number_in(low: int, high: int, what: str) -> Callable[[str], int]:
-    """An argparse type for a whole number in [low, high], named ``what`` in the error."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-        if not low <= value <= high:
-            raise argparse.ArgumentTypeError(f"{what} must be {low}..{high}, got {value}")
-        return value
-
-    return parse
-
-
-_port = _whole_number_in(1, 65535, "a UDP port")
-_instance = _whole_number_in(0, 99, "the instance")
-_sysid = _whole_number_in(1, 255, "a system id")
 
 
 def add_run_parser(sub: argparse._SubParsersAction) -> None:
@@ -130,25 +104,87 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:
         help="start the simulator and the FCU as two processes talking MAVLink (SITL)",
         description="Start SITL: the simulator (HIL server) and the FCU, in lockstep over UDP.",
     )
-    run.add_argument("--speed", type=parse_speed, default=1.0, help="1 (real time), k or max")
-    run.add_argument("--rate", type=_positive_float, default=400.0, help="step rate in Hz")
-    run.add_argument("--instance", type=_instance, default=0, help="shifts every port by i")
-    run.add_argument("--controller", choices=CONTROLLERS, default="feso")
-    run.add_argument("--gusts", default="calm", help="gust profile: file, bundled name or calm")
-    run.add_argument("--seed", type=_seed, default=0)
+    add_sitl_arguments(run, speed_default=1.0, gusts_default="calm")
     run.add_argument(
-        "--duration", type=_positive_float, default=None, help="simulated seconds, then stop"
+        "--duration",
+        type=arg_types.positive_float,
+        default=None,
+        help="simulated seconds, then stop",
     )
-    run.add_argument("--gcs-port", type=_port, default=None, help="GCS link sends here (14550)")
-    run.add_argument("--api-port", type=_port, default=None, help="API link sends here")
-    run.add_argument("--sysid", type=_sysid, default=None, help="system id (default 1+instance)")
-    run.add_argument("--sim-port", type=_port, default=None, help="HIL port (4560+instance)")
-    run.add_argument("--gcs-bind-port", type=_port, default=None, help="default 18570+instance")
-    run.add_argument("--api-bind-port", type=_port, default=None, help="default 14580+instance")
     run.add_argument(
         "--truth-csv", type=Path, default=None, help="simulator writes the ground truth here"
     )
     add_log_arguments(run)
+
+
+def add_fly_parser(sub: argparse._SubParsersAction) -> None:
+    fly = sub.add_parser(
+        "fly",
+        help="the main job: start SITL, fly a mission from the ground station, report",
+        description="Start SITL, upload the gust profile and the mission over MAVLink, fly it "
+        "to touchdown, then print the tracking report and write the log and its plot.",
+    )
+    fly.add_argument(
+        "mission",
+        nargs="?",
+        type=Path,
+        default=None,
+        help="a .plan or QGC WPL 110 file (default: the bundled Jezero survey)",
+    )
+    add_sitl_arguments(fly, speed_default=None, gusts_default=DEFAULT_GUSTS)
+    fly.add_argument("--report", type=Path, default=None, help="also write the report as JSON")
+    fly.add_argument(
+        "--flight-timeout",
+        type=arg_types.positive_float,
+        default=DEFAULT_FLIGHT_TIMEOUT_S,
+        help=f"wall seconds for the whole flight (default {DEFAULT_FLIGHT_TIMEOUT_S:g})",
+    )
+    fly.add_argument(
+        "--log-dir", type=Path, default=Path("runs"), help="MCAP log and plot go here (runs/)"
+    )
+    # fly always logs (its report is computed from the log) and stops when the vehicle is down
+    fly.set_defaults(no_log=False, duration=None, truth_csv=None)
+
+
+def add_sitl_arguments(
+    parser: argparse.ArgumentParser, *, speed_default: float | None, gusts_default: str
+) -> None:
+    """The options ``run`` and ``fly`` share: timing, controller, gusts, seed and ports."""
+    shown = "max" if speed_default is None else f"{speed_default:g}"
+    parser.add_argument(
+        "--speed", type=parse_speed, default=speed_default, help=f"1, k or max (default {shown})"
+    )
+    parser.add_argument(
+        "--rate", type=arg_types.positive_float, default=400.0, help="step rate in Hz"
+    )
+    parser.add_argument(
+        "--instance", type=arg_types.instance, default=0, help="shifts every port by i"
+    )
+    parser.add_argument("--controller", choices=CONTROLLERS, default="feso")
+    parser.add_argument(
+        "--gusts",
+        default=gusts_default,
+        help=f"gust profile: file, bundled name or calm (default {gusts_default})",
+    )
+    parser.add_argument("--seed", type=arg_types.seed, default=0)
+    parser.add_argument(
+        "--gcs-port", type=arg_types.udp_port, default=None, help="GCS link sends here (14550)"
+    )
+    parser.add_argument(
+        "--api-port", type=arg_types.udp_port, default=None, help="API link sends here"
+    )
+    parser.add_argument(
+        "--sysid", type=arg_types.system_id, default=None, help="system id (default 1+instance)"
+    )
+    parser.add_argument(
+        "--sim-port", type=arg_types.udp_port, default=None, help="HIL port (4560+instance)"
+    )
+    parser.add_argument(
+        "--gcs-bind-port", type=arg_types.udp_port, default=None, help="default 18570+instance"
+    )
+    parser.add_argument(
+        "--api-bind-port", type=arg_types.udp_port, default=None, help="default 14580+instance"
+    )
 
 
 def add_log_arguments(parser: argparse.ArgumentParser) -> None:
@@ -229,12 +265,17 @@ def run_simulate(args: argparse.Namespace) -> int:
     if log_path is not None:
         print(f"  log               {log_path}")
     if args.report is not None:
-        try:
-            args.report.write_text(json.dumps(report.to_json(), indent=2, allow_nan=False) + "\n")
-        except (OSError, ValueError) as exc:
-            raise CliError(f"cannot write the report to {args.report}: {exc}") from None
-        print(f"  report written to {args.report}")
+        write_report(args.report, report.to_json())
     return EXIT_DIVERGED if report.diverged else 0
+
+
+def write_report(path: Path, report: dict[str, object]) -> None:
+    """The report as JSON (non-finite figures are already null)."""
+    try:
+        path.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
+    except (OSError, ValueError) as exc:
+        raise CliError(f"cannot write the report to {path}: {exc}") from None
+    print(f"  report written to {path}")
 
 
 def open_simulate_log(path: Path, config: SimulationConfig, profile: GustProfile) -> FlightLog:
@@ -270,8 +311,12 @@ class LaunchPlan:
     banner: str
 
 
-def launch_plan(args: argparse.Namespace) -> LaunchPlan:
-    """Ports from ``--instance`` unless given one by one; the children get them explicitly."""
+def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> LaunchPlan:
+    """Ports from ``--instance`` unless given one by one; the children get them explicitly.
+
+    ``sim_gusts`` starts the simulator with another profile than ``--gusts`` (``fly`` starts it
+    calm and uploads ``--gusts`` over MAVLink FTP); the log still names ``--gusts``.
+    """
     i = args.instance
     defaults = instance_ports(i)
     ports = VehiclePorts(
@@ -287,7 +332,7 @@ def launch_plan(args: argparse.Namespace) -> LaunchPlan:
         f"--sysid={sysid}",
         f"--speed={speed}",
         f"--rate={args.rate:g}",
-        f"--gusts={args.gusts}",
+        f"--gusts={args.gusts if sim_gusts is None else sim_gusts}",
         f"--seed={args.seed}",
         f"--port={ports.sim}",
     ]
@@ -340,6 +385,61 @@ def run_sitl_command(args: argparse.Namespace) -> int:
         return EXIT_LAUNCH_FAILED
 
 
+def gust_file(arg: str) -> Path | None:
+    """The file ``fly`` uploads for ``--gusts``: None for calm, the bundled file for a name."""
+    resolve_gust_profile(arg)  # GustProfileError for anything that is not a valid profile
+    if arg.strip().lower() in CALM_NAMES:
+        return None
+    if arg in BUNDLED_PROFILES:
+        return bundled_profile_path(arg)
+    return Path(arg)
+
+
+def run_fly(args: argparse.Namespace) -> int:
+    mission_path = args.mission if args.mission is not None else DEFAULT_MISSION_PATH
+    try:
+        mission = load_mission_file(mission_path)
+        check_mission(mission, mission_path.name)
+        gusts = gust_file(args.gusts)
+    except (MissionFileError, GustProfileError) as exc:
+        raise CliError(str(exc)) from None
+    plan = launch_plan(args, sim_gusts="calm")
+    assert plan.log_path is not None  # fly always logs
+    print(plan.banner, flush=True)
+    wall0 = time.perf_counter()
+    try:
+        with sitl_children(plan.sim_args, plan.fcu_args) as (sim, fcu):
+            url = f"udpin:127.0.0.1:{plan.ports.api_remote}"
+            with GcsLink(url, target_system=plan.sysid) as link:
+                outcome = fly_mission(
+                    link,
+                    mission,
+                    gusts=gusts,
+                    say=lambda text: print(f"  {text}", flush=True),
+                    timeout_s=args.flight_timeout,
+                    abort=lambda: death_sentence(sim, fcu),
+                )
+    except LaunchError as exc:
+        print(f"mars-sitl: {exc}", file=sys.stderr)
+        return EXIT_LAUNCH_FAILED
+    except GcsError as exc:
+        print(f"mars-sitl: {exc}", file=sys.stderr)
+        return EXIT_MISSION_FAILED
+    report = fly_report(
+        controller=args.controller,
+        seed=args.seed,
+        gusts=args.gusts,
+        rate_hz=args.rate,
+        log_path=plan.log_path,
+        outcome=outcome,
+        wall_time_s=time.perf_counter() - wall0,
+    )
+    print(format_fly_report(report))
+    if args.report is not None:
+        write_report(args.report, report)
+    return 0 if outcome.completed else EXIT_MISSION_FAILED
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -347,6 +447,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return run_simulate(args)
         if args.command == "run":
             return run_sitl_command(args)
+        if args.command == "fly":
+            return run_fly(args)
     except CliError as exc:
         print(f"mars-sitl: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -60,13 +60,13 @@ from sim_bridge.mavlink_link import Router, UdpLink, message_target
 from sim_bridge.param_server import ParameterServer
 from sim_bridge.param_service import PARAM_MESSAGES, addressed_to, handle_param_message
 from sim_bridge.state import VehicleState
+from sim_bridge.statustext import StatusTexts
 from sim_bridge.truth_record import TRUTH_ARRAY_NAME, decode_truth
 from sim_bridge.vehicle import VehicleParams
 
 AUTOPILOT_COMPONENT_ID = 1  # QGC and MAVSDK only take component 1 for the autopilot (§2.1)
 HEARTBEAT_PERIOD_S = 1.0
 MISSION_CURRENT_PERIOD_S = 1.0  # §2.6: streamed at 1 Hz and on change
-STATUSTEXT_CHARS = 50
 FLIGHT_SW_VERSION = (0, 1, 0)
 FIRMWARE_VERSION_TYPE_DEV = 0
 CAPABILITIES = (
@@ -164,7 +164,7 @@ class FcuNode:
         self._next_heartbeat_s = 0.0
         self._next_mission_current_s = 0.0
         self._last_mission_current: tuple[int, int, int] | None = None
-        self._statustext_id = 0
+        self._status_texts = StatusTexts()
         self.flight_log = flight_log
         if flight_log is not None:
             self.loop.tracing = True
@@ -227,16 +227,8 @@ class FcuNode:
         """STATUSTEXT to the ground links; longer texts go in 50-character chunks (§2.9)."""
         if self.flight_log is not None:
             self.flight_log.status(severity, text, "fcu")
-        raw = text.encode("utf-8")[: STATUSTEXT_CHARS * 4]
-        if len(raw) <= STATUSTEXT_CHARS:
-            self.send_ground(mavlink2.MAVLink_statustext_message(severity, raw, 0, 0))
-            return
-        self._statustext_id = self._statustext_id % 65535 + 1
-        for seq, start in enumerate(range(0, len(raw), STATUSTEXT_CHARS)):
-            chunk = raw[start : start + STATUSTEXT_CHARS]
-            self.send_ground(
-                mavlink2.MAVLink_statustext_message(severity, chunk, self._statustext_id, seq)
-            )
+        for msg in self._status_texts.messages(severity, text):
+            self.send_ground(msg)
 
     def _heartbeat(self) -> mavlink2.MAVLink_heartbeat_message:
         mode = self.navigator.mode

@@ -9,13 +9,14 @@ print the ports and ``ready``, then wait for Ctrl-C, SIGTERM, the end of ``--dur
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
 START_TIMEOUT_S = 20.0  # a child that is not bound by then is broken (imports take ~1 s)
@@ -113,6 +114,37 @@ def stop_child(child: Child) -> int | None:
     return process.returncode
 
 
+@contextlib.contextmanager
+def sitl_children(
+    sim_args: Sequence[str], fcu_args: Sequence[str]
+) -> Iterator[tuple[Child, Child]]:
+    """Start the simulator, then the FCU, each ready; stop both (FCU first) on leaving."""
+    children: list[Child] = []
+    try:
+        sim = start_child("simulator", "sim_bridge", sim_args)
+        children.append(sim)
+        wait_ready(sim, START_TIMEOUT_S)
+        fcu = start_child("FCU", "fcu", fcu_args)
+        children.append(fcu)
+        wait_ready(fcu, START_TIMEOUT_S)
+        yield sim, fcu
+    finally:
+        for child in reversed(children):
+            stop_child(child)
+
+
+def death_sentence(sim: Child, fcu: Child) -> str | None:
+    """Why SITL stopped by itself: None while both children run (or the simulator finished
+    its ``--duration`` with exit code 0), else one sentence."""
+    if sim.process.poll() is not None and sim.process.returncode != 0:
+        sim.drain()
+        return f"the simulator died: {sim.error_sentence()}"
+    if fcu.process.poll() is not None:
+        fcu.drain()
+        return f"the FCU died: {fcu.error_sentence()}"
+    return None
+
+
 def run_sitl(sim_args: Sequence[str], fcu_args: Sequence[str], banner: str) -> int:
     """Run both children until a stop condition; returns the exit code for ``mars-sitl``."""
     stop_requested = False
@@ -123,33 +155,22 @@ def run_sitl(sim_args: Sequence[str], fcu_args: Sequence[str], banner: str) -> i
         stop_requested = True
 
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    children: list[Child] = []
     try:
-        sim = start_child("simulator", "sim_bridge", sim_args)
-        children.append(sim)
-        wait_ready(sim, START_TIMEOUT_S)
-        fcu = start_child("FCU", "fcu", fcu_args)
-        children.append(fcu)
-        wait_ready(fcu, START_TIMEOUT_S)
-        for child in children:
-            for line in child.lines:
-                print(line, flush=True)
-            child.echo = True
-        print(banner, flush=True)
-        print("ready", flush=True)
-        while not stop_requested:
-            if sim.process.poll() is not None:
-                if sim.process.returncode == 0:
+        with sitl_children(sim_args, fcu_args) as (sim, fcu):
+            for child in (sim, fcu):
+                for line in child.lines:
+                    print(line, flush=True)
+                child.echo = True
+            print(banner, flush=True)
+            print("ready", flush=True)
+            while not stop_requested:
+                death = death_sentence(sim, fcu)
+                if death is not None:
+                    raise LaunchError(death)
+                if sim.process.poll() is not None:
                     return 0  # --duration reached: the simulator finished its steps
-                sim.drain()
-                raise LaunchError(f"the simulator died: {sim.error_sentence()}")
-            if fcu.process.poll() is not None:
-                fcu.drain()
-                raise LaunchError(f"the FCU died: {fcu.error_sentence()}")
-            time.sleep(_POLL_S)
-        return 0
+                time.sleep(_POLL_S)
+            return 0
     finally:
-        for child in reversed(children):
-            stop_child(child)
         for sig, handler in previous.items():
             signal.signal(sig, handler)

@@ -21,6 +21,7 @@ from fcu.flat_gains import FlatGains, noisy_navigation_gains
 from fcu.flight_log import FlightLog
 from fcu.mixer import mix
 from fcu.reference import FlatReference, Trajectory
+from fcu.tracking_metrics import TrackingAccumulator
 from sim_bridge.actuators import ActuatorCommands, clamp_commands
 from sim_bridge.dynamics import CoaxialPlant, trimmed_hover
 from sim_bridge.gust_profile import GustProfile
@@ -30,8 +31,6 @@ from sim_bridge.sim_core import USEC_PER_S
 from sim_bridge.state import VehicleState
 from sim_bridge.truth_record import TruthSample
 from sim_bridge.vehicle import VehicleParams
-
-DIVERGENCE_ERROR_M = 50.0  # a tracking error this large means the flight is lost
 
 # The robustness case of CONTROL.md §9.
 ROBUST_ACTUATOR_LAG_S = 0.020
@@ -152,15 +151,8 @@ def simulate(config: SimulationConfig, flight_log: FlightLog | None = None) -> S
     else:
         navigation = NavigationError.ideal()
 
-    sq_xy = sq_z = 0.0
-    max_err = 0.0
-    sq_dist_err_xy = sq_dist_xy = sq_dist_err_z = sq_dist_z = 0.0
+    tracking = TrackingAccumulator()
     ctrl_s = 0.0
-    saturated = 0
-    activity = 0.0
-    last_u23: tuple[float, float] | None = None
-    diverged = False
-    done = 0
     wall0 = time.perf_counter()
     truth = plant.state
     for k in range(steps):
@@ -173,64 +165,41 @@ def simulate(config: SimulationConfig, flight_log: FlightLog | None = None) -> S
         ctrl_s += time.perf_counter() - c0
         commands = mix(out.inputs, nav.euler_rad, nav.euler_rate_rad_s, nominal).commands
 
-        ex = truth.pos_enu_m[0] - ref.pos_enu_m[0]
-        ey = truth.pos_enu_m[1] - ref.pos_enu_m[1]
-        ez = truth.pos_enu_m[2] - ref.pos_enu_m[2]
-        e_xy2 = ex * ex + ey * ey
-        sq_xy += e_xy2
-        sq_z += ez * ez
-        err = math.sqrt(e_xy2 + ez * ez)
-        if not err < DIVERGENCE_ERROR_M:  # also catches NaN
-            diverged = True
-            done = k + 1
-            max_err = math.inf
+        if not tracking.add_error(truth.pos_enu_m, ref.pos_enu_m):
             break
-        max_err = max(max_err, err)
         if out.disturbance_acc_enu_mps2 is not None:
-            w = plant.translational_disturbance_mps2(wind.vel_enu_mps)
-            w_hat = out.disturbance_acc_enu_mps2
-            sq_dist_err_xy += (w_hat[0] - w[0]) ** 2 + (w_hat[1] - w[1]) ** 2
-            sq_dist_xy += w[0] * w[0] + w[1] * w[1]
-            sq_dist_err_z += (w_hat[2] - w[2]) ** 2
-            sq_dist_z += w[2] * w[2]
-        if any(out.saturated):
-            saturated += 1
-        u23 = (out.inputs.u2_rad_s2, out.inputs.u3_rad_s2)
-        if last_u23 is not None:
-            activity += 0.5 * (abs(u23[0] - last_u23[0]) + abs(u23[1] - last_u23[1]))
-        last_u23 = u23
+            tracking.add_disturbance(
+                out.disturbance_acc_enu_mps2,
+                plant.translational_disturbance_mps2(wind.vel_enu_mps),
+            )
+        tracking.add_controls(any(out.saturated), out.inputs.u2_rad_s2, out.inputs.u3_rad_s2)
         if flight_log is not None:
             _record_step(
                 flight_log, k, t, dt, plant, truth, wind, nav, ref, out, commands, controller
             )
         truth = plant.step(commands, wind.vel_enu_mps, dt)
-        done = k + 1
     wall = time.perf_counter() - wall0
 
-    n = max(done, 1)
-    has_observer = sq_dist_xy > 0.0
+    figures = tracking.figures()
+    done = figures.steps
     return SimulationReport(
         controller=config.controller,
-        rmse_m=math.sqrt((sq_xy + sq_z) / n),
-        rmse_xy_m=math.sqrt(sq_xy / n),
-        rmse_z_m=math.sqrt(sq_z / n),
-        max_error_m=max_err,
-        disturbance_estimate_rel_rmse=(
-            math.sqrt(sq_dist_err_xy / sq_dist_xy) if has_observer else None
-        ),
-        disturbance_estimate_rel_rmse_z=(
-            math.sqrt(sq_dist_err_z / sq_dist_z) if has_observer and sq_dist_z > 0 else None
-        ),
+        rmse_m=figures.rmse_m,
+        rmse_xy_m=figures.rmse_xy_m,
+        rmse_z_m=figures.rmse_z_m,
+        max_error_m=figures.max_error_m,
+        disturbance_estimate_rel_rmse=figures.disturbance_estimate_rel_rmse,
+        disturbance_estimate_rel_rmse_z=figures.disturbance_estimate_rel_rmse_z,
         sim_time_s=done * dt,
         wall_time_s=wall,
         real_time_factor=done * dt / wall if wall > 0 else math.inf,
-        controller_us_per_step=1e6 * ctrl_s / n,
+        controller_us_per_step=1e6 * ctrl_s / max(done, 1),
         seed=config.seed,
         gust_profile=config.gust_profile_name,
         robust=config.robust,
         rate_hz=config.rate_hz,
         steps=done,
-        diverged=diverged,
-        saturated_steps=saturated,
-        actuator_activity_rad_s2=activity / max(done - 1, 1),
+        diverged=figures.diverged,
+        saturated_steps=figures.saturated_steps,
+        actuator_activity_rad_s2=figures.actuator_activity_rad_s2,
     )

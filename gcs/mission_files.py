@@ -28,6 +28,7 @@ from typing import Any, Literal
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fcu.mission import GLOBAL_FRAMES, MissionItem, validate_mission
+from gcs.text_files import read_small_text
 from sim_bridge.geodesy import DEGE7_PER_DEG, GeoPoint, to_degE7
 from sim_bridge.strict_json import DuplicateKeyError, unique_keys
 
@@ -403,19 +404,8 @@ def _wpl_line(
 
 def load_mission_file(path: str | Path) -> MissionFile:
     """Read a ``.plan`` or ``QGC WPL`` file, telling the format from the content."""
-    name = str(path)
-    try:
-        with open(path, "rb") as stream:
-            data = stream.read(MAX_FILE_BYTES + 1)
-    except OSError as exc:
-        raise MissionFileError(f"{name} cannot be read: {exc.strerror or exc}") from None
-    if len(data) > MAX_FILE_BYTES:
-        raise MissionFileError(f"{name} is larger than {MAX_FILE_BYTES} bytes")
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise MissionFileError(f"{name} is not UTF-8 text") from None
-    return parse_mission_text(text, name)
+    text = read_small_text(path, max_bytes=MAX_FILE_BYTES, error=MissionFileError)
+    return parse_mission_text(text, str(path))
 
 
 def parse_mission_text(text: str, name: str = "<mission>") -> MissionFile:

@@ -24,9 +24,10 @@ from sim_bridge.gust_profile import GustProfileError, resolve_gust_profile
 from sim_bridge.hil_server import SIM_COMPONENT_ID, HilServer
 from sim_bridge.mavlink_link import LOOPBACK, PortInUseError, UdpLink, bind_udp
 from sim_bridge.param_server import ParameterServer
+from sim_bridge.params import with_params
 from sim_bridge.ports import instance_ports
 from sim_bridge.sim_core import SimCore
-from sim_bridge.sim_params import SimParams
+from sim_bridge.sim_params import SEED_MAX, SEED_PARAM, SimParams
 from sim_bridge.speed_factor import parse_speed
 from sim_bridge.stop_signal import stop_on_signals
 from sim_bridge.vehicle import VehicleParams
@@ -70,6 +71,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"rate must be between 10 and 2000 Hz, got {args.rate:g}")
         if args.seed < 0:
             raise ValueError(f"the seed must be >= 0, got {args.seed}")
+        if args.seed > SEED_MAX:
+            raise ValueError(f"the seed must be at most {SEED_MAX} (SIM_SEED), got {args.seed}")
         profile = resolve_gust_profile(args.gusts)
         port = args.port if args.port is not None else instance_ports(args.instance).sim
         sock = bind_udp(args.bind, port, "simulator HIL")
@@ -77,12 +80,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"sim_bridge: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     system_id = args.sysid if args.sysid is not None else 1 + args.instance
-    sim_params = SimParams()
-    params = ParameterServer([sim_params])
+    sim_params = with_params(SimParams(), {SEED_PARAM: args.seed})  # SIM_SEED starts at --seed
     ltp = LocalTangentPlane()
     core = SimCore(
         VehicleParams(), sim_params, profile, args.rate, np.random.default_rng(args.seed)
     )
+    params = ParameterServer([sim_params], guard=core.param_refusal)  # SIM_SEED: not in flight
     link = UdpLink(
         "hil", sock, remote=None, source_system=system_id, source_component=SIM_COMPONENT_ID
     )

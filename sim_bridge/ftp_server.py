@@ -20,10 +20,11 @@ Wire rules (mavlink-protocol.md §4.1-4.2):
   and MAVProxy download with it; they ask again from the next offset). OpenFileRO reads the
   file once, so a download sees the content as it was when it was opened.
 
-When a session that wrote a file is closed (TerminateSession or ResetSessions) ``on_written``
-is called with the file's path and bytes; it returns None when it accepts the file or a
-sentence saying why not. A refusal on TerminateSession is answered with NAK Fail so the
-uploading client reports an error.
+An upload is staged in memory. When its session is closed by TerminateSession,
+``on_written`` is called with the file's path and bytes; it returns None when it accepts the
+file, which is then written to the folder, or a sentence saying why not, answered with NAK
+Fail so the uploading client reports an error; a refused file never reaches the folder (an
+older file of that name stays as it was). ResetSessions drops unclosed uploads unapplied.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from pathlib import Path
 PAYLOAD_LEN = 251
 HEADER_LEN = 12
 MAX_DATA_LEN = PAYLOAD_LEN - HEADER_LEN  # 239 bytes
+MAX_FILE_BYTES = 64 * 1024  # a file written over FTP; gust profiles are < 1 kB
 _HEADER = struct.Struct("<HBBBBBxI")
 
 
@@ -130,6 +132,7 @@ class FtpCounters:
     oversize_refusals: int
     files_accepted: int
     files_refused: int
+    uploads_discarded: int  # write sessions dropped unclosed by ResetSessions
 
 
 class _NakError(Exception):
@@ -153,6 +156,7 @@ WrittenHook = Callable[[Path, bytes], str | None]
 
 
 _RECENT_REQUESTS = 16  # per requester: more than any client keeps in flight (pymavlink 5)
+REPLAY_WINDOW_S = 2.0  # a late copy is a retry in flight: clients resend after 0.5-1 s
 
 
 class FtpServer:
@@ -168,7 +172,7 @@ class FtpServer:
         *,
         on_written: WrittenHook | None = None,
         max_sessions: int = 4,
-        max_file_bytes: int = 64 * 1024,
+        max_file_bytes: int = MAX_FILE_BYTES,
     ) -> None:
         self._root = Path(root).resolve(strict=True)
         self._on_written = on_written
@@ -179,7 +183,7 @@ class FtpServer:
         # copy can arrive after the client has moved on, and re-executing it (a late
         # ResetSessions after CreateFile) would break the transfer in progress.
         self._recent: dict[
-            Requester, collections.OrderedDict[int, tuple[FtpPayload, FtpPayload]]
+            Requester, collections.OrderedDict[int, tuple[FtpPayload, FtpPayload, float]]
         ] = {}
         self._requests = 0
         self._naks = 0
@@ -189,6 +193,7 @@ class FtpServer:
         self._oversize = 0
         self._accepted = 0
         self._refused_files = 0
+        self._discarded = 0
         self.last_refusal: str | None = None
 
     @property
@@ -205,12 +210,13 @@ class FtpServer:
             oversize_refusals=self._oversize,
             files_accepted=self._accepted,
             files_refused=self._refused_files,
+            uploads_discarded=self._discarded,
         )
 
     # -- entry points --------------------------------------------------------------------------
 
     def handle_payload(
-        self, payload: bytes | list[int], requester: Requester = (0, 0)
+        self, payload: bytes | list[int], requester: Requester = (0, 0), now_s: float | None = None
     ) -> list[int]:
         """Answer one raw payload; a malformed one is counted and answered NAK InvalidDataSize."""
         try:
@@ -221,23 +227,35 @@ class FtpServer:
             raw = bytes(payload).ljust(HEADER_LEN, b"\0")
             seq, session, opcode = struct.unpack_from("<HBB", raw)
             return self._nak(FtpPayload(seq, session, opcode), NakCode.INVALID_DATA_SIZE).encode()
-        return self.handle(request, requester).encode()
+        return self.handle(request, requester, now_s).encode()
 
-    def handle(self, request: FtpPayload, requester: Requester = (0, 0)) -> FtpPayload:
-        """Answer one request from ``requester`` (sysid, compid)."""
+    def handle(
+        self, request: FtpPayload, requester: Requester = (0, 0), now_s: float | None = None
+    ) -> FtpPayload:
+        """Answer one request from ``requester`` (sysid, compid) at ``now_s`` (wall seconds).
+
+        A request identical to one of the requester's recent ones is answered from the cache
+        without running it again when it repeats the last request (a client's retry) or, for
+        older ones, when it is at most :data:`REPLAY_WINDOW_S` old (a late copy over a routed
+        link). An older identical request is a new client that restarted its sequence numbers
+        (pymavlink starts every MAVFTP at 0) and is executed.
+        """
         self._requests += 1
         recent = self._recent.setdefault(requester, collections.OrderedDict())
         seen = recent.get(request.seq_number)
         if seen is not None and seen[0] == request:
-            self._repeats += 1
-            return seen[1]
+            last = next(reversed(recent))
+            fresh = now_s is None or now_s - seen[2] <= REPLAY_WINDOW_S
+            if last == request.seq_number or fresh:
+                self._repeats += 1
+                return seen[1]
         try:
             reply = self._execute(request)
         except _NakError as refusal:
             reply = self._nak(request, refusal.code, refusal.errno)
         except OSError as exc:
             reply = self._nak(request, NakCode.FAIL_ERRNO, exc.errno or errno_codes.EIO)
-        recent[request.seq_number] = (request, reply)
+        recent[request.seq_number] = (request, reply, 0.0 if now_s is None else now_s)
         recent.move_to_end(request.seq_number)
         while len(recent) > _RECENT_REQUESTS:
             recent.popitem(last=False)
@@ -257,10 +275,12 @@ class FtpServer:
                 raise _NakError(NakCode.FAIL)
             return self._ack(req)
         if op == Opcode.RESET_SESSIONS:
-            for index, session in enumerate(self._sessions):
-                if session is not None:
-                    self._sessions[index] = None
-                    self._close(session)
+            # a client that resets has abandoned its transfers: unclosed uploads are dropped,
+            # not applied (pymavlink's MAVFTP resets when it starts)
+            self._discarded += sum(
+                1 for session in self._sessions if session is not None and session.writable
+            )
+            self._sessions = [None] * len(self._sessions)
             return self._ack(req)
         if op == Opcode.LIST_DIRECTORY:
             return self._list(req)
@@ -290,7 +310,8 @@ class FtpServer:
             if path.is_dir():
                 raise _NakError(NakCode.FAIL)
             session_id = self._free_slot()
-            path.write_bytes(b"")  # O_CREAT | O_TRUNC
+            # the bytes are staged in memory and reach the disk only when the session closes
+            # and the file is accepted: a refused upload leaves the folder as it was
             self._sessions[session_id] = _Session(path, writable=True)
             return self._ack(req, session=session_id)
         if op == Opcode.WRITE_FILE:
@@ -362,7 +383,6 @@ class FtpServer:
         if end > len(content):
             content.extend(bytes(end - len(content)))
         content[req.offset : end] = req.data
-        session.path.write_bytes(bytes(content))
         return self._ack(req, struct.pack("<I", len(req.data)))
 
     # -- helpers -------------------------------------------------------------------------------
@@ -409,13 +429,24 @@ class FtpServer:
         return index
 
     def _close(self, session: _Session) -> str | None:
-        """Hands a written file to ``on_written``; returns its refusal sentence, if any."""
-        if not session.writable or self._on_written is None:
+        """Hands a written file to ``on_written`` and, when accepted, writes it to disk;
+        returns the refusal sentence, if any (the file on disk, if any, is left as it was)."""
+        if not session.writable:
             return None
-        refusal = self._on_written(session.path, bytes(session.content))
+        data = bytes(session.content)
+        # written beside the target first: a full disk fails the upload before it is applied
+        part = session.path.with_name(f".{session.path.name}.part")
+        part.write_bytes(data)
+        try:
+            refusal = None if self._on_written is None else self._on_written(session.path, data)
+        except BaseException:
+            part.unlink(missing_ok=True)
+            raise
         if refusal is None:
+            part.replace(session.path)
             self._accepted += 1
         else:
+            part.unlink()
             self._refused_files += 1
             self.last_refusal = f"{session.path.name}: {refusal}"
         return refusal

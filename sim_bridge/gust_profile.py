@@ -154,6 +154,49 @@ def mars_ti_sigmas(ti: float, v_ref_mps: float) -> Vec3:
     return (sigma_u, sigma_u, 0.5 * sigma_u)
 
 
+# ---------------------------------------------------------------- simple wind settings
+
+STEADY_WIND_HEIGHT_M = 5.0  # MIL scale lengths at 5 m: L_u = L_v = 36.6 m, L_w = 5 m (§8)
+STEADY_WIND_MIN_V_REF_MPS = 1.0  # Taylor's frozen field needs a transport speed, also in calm air
+
+
+def steady_wind_profile(
+    speed_mps: float, from_deg: float, turbulence_mps: float = 0.0
+) -> GustProfile:
+    """The profile of ArduPilot-style wind settings, built as a document and validated.
+
+    ``from_deg`` is where the wind blows from, clockwise from north (meteorological, as
+    ArduPilot's SIM_WIND_DIR): the air moves toward ``from_deg + 180``, so the mean ENU air
+    velocity is (-speed sin(from), -speed cos(from), 0); from 90 deg (east) it is (-speed, 0, 0).
+    A nonzero ``turbulence_mps`` adds Dryden turbulence with sigma_u = sigma_v = turbulence_mps
+    and sigma_w = sigma_u / 2 (the CONTROL.md §8 convention), MIL low-altitude scale lengths at
+    5 m and V_ref = max(speed, 1 m/s); 0 gives a steady wind. No gust events.
+    """
+    speed = _number(speed_mps, "wind speed", "non-negative")
+    from_rad = math.radians(_number(from_deg, "wind direction"))
+    doc: dict[str, Any] = {
+        "format": FORMAT,
+        "version": VERSION,
+        "frame": FRAME,
+        "description": (
+            f"steady wind from parameters: {speed:g} m/s from {from_deg:g} deg,"
+            f" turbulence {turbulence_mps:g} m/s"
+        ),
+        "mean_wind": [
+            {"t": 0.0, "v": [-speed * math.sin(from_rad), -speed * math.cos(from_rad), 0.0]}
+        ],
+    }
+    if turbulence_mps != 0.0:  # a negative or non-finite value is refused by the validator
+        sigma = turbulence_mps
+        doc["turbulence"] = {
+            "model": TURBULENCE_MODELS[0],
+            "sigma_uvw": [sigma, sigma, 0.5 * sigma],
+            "height": STEADY_WIND_HEIGHT_M,
+            "V_ref": max(speed, STEADY_WIND_MIN_V_REF_MPS),
+        }
+    return parse_gust_profile(doc)
+
+
 # ---------------------------------------------------------------- parsing
 
 

@@ -12,7 +12,9 @@ does not advance and no command is invented (ARCHITECTURE.md "Time"). The sensor
 re-sent step carries the same ``time_usec``, which is how the FCU counts stalls too.
 
 The simulator is component 25 of the vehicle's system: it heartbeats at 1 Hz (wall clock) and
-serves its own parameter table (``SIM_*``), reached by a GCS through the FCU's routing.
+serves its own parameter table (``SIM_*``), reached by a GCS through the FCU's routing. Setting
+a ``SIM_WIND_*`` parameter replaces the gust profile by the steady wind they describe;
+``SIM_SEED`` restarts the generators (refused in flight by the core's guard).
 """
 
 from __future__ import annotations
@@ -32,12 +34,17 @@ from sim_bridge import hil_codec
 from sim_bridge.actuators import ActuatorCommands, clamp_commands
 from sim_bridge.ftp_server import FtpServer
 from sim_bridge.geodesy import LocalTangentPlane
-from sim_bridge.gust_profile import GustProfileError, parse_gust_profile_json
+from sim_bridge.gust_profile import (
+    GustProfileError,
+    parse_gust_profile_json,
+    steady_wind_profile,
+)
 from sim_bridge.mavlink_link import UdpLink
 from sim_bridge.param_server import ParameterServer
 from sim_bridge.param_service import PARAM_MESSAGES, addressed_to, handle_param_message
 from sim_bridge.sim_core import Observation, SimCore
-from sim_bridge.sim_params import SimParams
+from sim_bridge.sim_params import SEED_PARAM, WIND_PARAMS, SimParams
+from sim_bridge.statustext import StatusTexts
 from sim_bridge.truth_record import TRUTH_ARRAY_ID, TRUTH_ARRAY_NAME, TruthSample, encode_truth
 
 SIM_COMPONENT_ID = 25  # ARCHITECTURE.md: the simulator is component 25 behind the HIL link
@@ -71,6 +78,7 @@ class HilServer:
     ) -> None:
         self.core = core
         self.link = link
+        self._status_texts = StatusTexts()
         self.params = params
         self.ltp = ltp
         self.speed = speed  # None: as fast as the FCU answers
@@ -152,7 +160,8 @@ class HilServer:
         )
 
     def status(self, severity: int, text: str) -> None:
-        self.link.send(mavlink2.MAVLink_statustext_message(severity, text[:50].encode()))
+        for msg in self._status_texts.messages(severity, text):
+            self.link.send(msg)
 
     # ---- incoming ---------------------------------------------------------------------------
 
@@ -181,7 +190,26 @@ class HilServer:
         if reply.refusal is not None:
             self.status(mavlink2.MAV_SEVERITY_WARNING, f"sim: {reply.refusal}")
         if reply.changed is not None:
-            self.core.set_params(self.params.table(SimParams))
+            self._apply_param(reply.changed)
+
+    def _apply_param(self, name: str) -> None:
+        """Hand a SIM_* parameter that was set to the core: the wind, the seed or the sensors."""
+        sim = self.params.table(SimParams)
+        if name in WIND_PARAMS:
+            speed, from_deg, turb = sim.wind_speed_mps, sim.wind_from_deg, sim.wind_turbulence_mps
+            self.core.set_gust_profile(steady_wind_profile(speed, from_deg, turb))
+            # one decimal at most keeps the longest values within one 50-character STATUSTEXT
+            spd, frm, trb = (f"{round(v, 1):g}" for v in (speed, from_deg, turb))
+            self.status(
+                mavlink2.MAV_SEVERITY_INFO, f"SIM_WIND: {spd} m/s from {frm} deg, turb {trb} m/s"
+            )
+        elif name == SEED_PARAM:
+            self.core.reseed(int(sim.seed))
+            self.status(
+                mavlink2.MAV_SEVERITY_INFO, f"sim: seed {int(sim.seed)}, generators restarted"
+            )
+        else:
+            self.core.set_params(sim)
 
     def _ftp(self, msg: mavlink2.MAVLink_message) -> None:
         """FTP for the gust folder; the reply goes to the requester's own ids (§4.2)."""
@@ -190,7 +218,7 @@ class HilServer:
         if msg.target_system not in (0, self.system_id):
             return
         requester = (msg.get_srcSystem(), msg.get_srcComponent())
-        reply = self.ftp.handle_payload(msg.payload, requester)
+        reply = self.ftp.handle_payload(msg.payload, requester, time.monotonic())
         self.link.send(
             mavlink2.MAVLink_file_transfer_protocol_message(0, requester[0], requester[1], reply)
         )
@@ -258,13 +286,17 @@ class HilServer:
             wait = max(0.0, min(deadline, self._next_heartbeat_s) - now)
             ready, _, _ = select.select([self.link], [], [], min(wait, _POLL_S))
             if ready:
+                # serve the whole batch: a PARAM_SET read along with the answer must not be lost
+                answer = None
                 for msg in self.link.receive():
                     if msg.get_type() != "HIL_ACTUATOR_CONTROLS":
                         self._handle(msg)
-                    elif msg.time_usec == expected_usec:
-                        return hil_codec.actuator_controls_to_commands(msg)
-                    else:
+                    elif msg.time_usec != expected_usec:
                         self.counters.stale_answers += 1
+                    elif answer is None:  # a repeat of it (after a stall) says nothing new
+                        answer = hil_codec.actuator_controls_to_commands(msg)
+                if answer is not None:
+                    return answer
             now = time.perf_counter()
             if now >= deadline:
                 self.counters.stalls += 1

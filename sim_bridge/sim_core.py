@@ -11,6 +11,9 @@ first step the FCU commands the rotors (lift-off), and stands at t = 0 before. S
 gust at t = 10 s hits 10 s into the flight however long the vehicle waited on the pad for its
 ground station, and two runs of the same mission with the same seed fly the same flight even
 though a GCS's commands arrive at wall-clock-dependent steps.
+
+:meth:`SimCore.reseed` (SIM_SEED) restarts the generators before lift-off exactly as a core
+built with that seed: a flight flown after it is the flight of a run launched with that seed.
 """
 
 from __future__ import annotations
@@ -25,12 +28,13 @@ from sim_bridge.gust_profile import GustProfile
 from sim_bridge.gusts import GustModel, WindSample
 from sim_bridge.imu import Imu, ImuSample
 from sim_bridge.navigation import NavigationError
-from sim_bridge.sim_params import SimParams
+from sim_bridge.sim_params import SEED_PARAM, SimParams
 from sim_bridge.state import Vec3, VehicleState
 from sim_bridge.vehicle import VehicleParams
 
 USEC_PER_S = 1_000_000
 GROUND_ALT_M = 0.0  # the landing site is flat and at home altitude (the ENU origin)
+SEED_IN_FLIGHT = f"{SEED_PARAM} can only change before lift-off"
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,14 +67,10 @@ class SimCore:
         self.rate_hz = rate_hz
         self.dt_s = 1.0 / rate_hz
         self.vehicle = vehicle
-        self._rng_gusts, rng_nav, self._rng_imu = rng.spawn(3)
-        self.gusts = GustModel(gust_profile, self.dt_s, self._rng_gusts)
+        self.sim = sim
         self.gust_profile = gust_profile
         self._gust_origin_step: int | None = None  # a profile applied in flight starts here
-        self.navigation = NavigationError(
-            sim.nav_sigma_m, sim.nav_bandwidth_rad_s, sim.nav_white_m, self.dt_s, rng_nav
-        )
-        self.imu = Imu(sim, self._rng_imu, gravity_mps2=vehicle.gravity_mps2)
+        self._start_generators(rng)
         self.plant = CoaxialPlant(
             vehicle, VehicleState.hover(start_enu_m, start_yaw_rad), ground_alt_m=GROUND_ALT_M
         )
@@ -78,9 +78,39 @@ class SimCore:
         self.liftoff_step: int | None = None  # origin of the flight clock
         self._observation: Observation | None = None
 
+    def _start_generators(self, rng: np.random.Generator) -> None:
+        """Split ``rng`` per source and build the sources that draw from it."""
+        self._rng_gusts, rng_nav, self._rng_imu = rng.spawn(3)
+        self.gusts = GustModel(self.gust_profile, self.dt_s, self._rng_gusts)
+        sim = self.sim
+        self.navigation = NavigationError(
+            sim.nav_sigma_m, sim.nav_bandwidth_rad_s, sim.nav_white_m, self.dt_s, rng_nav
+        )
+        self.imu = Imu(sim, self._rng_imu, gravity_mps2=self.vehicle.gravity_mps2)
+
     def set_params(self, sim: SimParams) -> None:
         """New sensor settings (from PARAM_SET); the noise stream continues."""
+        self.sim = sim
         self.imu = Imu(sim, self._rng_imu, gravity_mps2=self.vehicle.gravity_mps2)
+
+    def param_refusal(self, name: str, value: float) -> str | None:
+        """The parameter server's guard: why setting ``name`` is not allowed now, or None."""
+        del value
+        if name == SEED_PARAM and self.liftoff_step is not None:
+            return SEED_IN_FLIGHT
+        return None
+
+    def reseed(self, seed: int) -> None:
+        """Restart the gust, navigation-error and IMU-noise generators from ``seed``.
+
+        From the next observation on they draw exactly what a core built with
+        ``np.random.default_rng(seed)`` (the ``--seed`` of app.py), the current parameters and
+        the current gust profile would; this step's observation may already be out. Only
+        before lift-off: the flight clock would already run (ValueError in flight).
+        """
+        if self.liftoff_step is not None:
+            raise ValueError(SEED_IN_FLIGHT)
+        self._start_generators(np.random.default_rng(seed))
 
     def set_gust_profile(self, profile: GustProfile) -> None:
         """Fly in ``profile`` from the next step on.

@@ -1,8 +1,16 @@
-"""Simulator parameters: sensor noise, navigation error and the lockstep stall timeout.
+"""Simulator parameters: sensor noise, navigation error, stall timeout, simple wind and seed.
 
 One parameter table (see :mod:`sim_bridge.params`), read and written by name through the
-MAVLink parameter protocol of the simulator component. The random seed is not a parameter: it
-is the ``--seed`` command-line flag, fixed for the whole run.
+MAVLink parameter protocol of the simulator component.
+
+The simple wind settings (``SIM_WIND_SPD``, ``SIM_WIND_DIR``, ``SIM_WIND_TURB``, as in
+ArduPilot's SITL) act when one of them is *set*: the active gust profile is then replaced by the
+steady profile the three describe (:func:`sim_bridge.gust_profile.steady_wind_profile`). At
+start the ``--gusts`` profile flies whatever they say, and a later FTP upload replaces them
+again, so they describe the wind only since they were last set.
+
+``SIM_SEED`` starts at the ``--seed`` the simulator was launched with; setting it before
+lift-off restarts every generator as a run launched with that seed (refused in flight).
 """
 
 from __future__ import annotations
@@ -10,6 +18,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from sim_bridge.params import param
+
+WIND_SPEED_PARAM = "SIM_WIND_SPD"
+WIND_FROM_PARAM = "SIM_WIND_DIR"
+WIND_TURBULENCE_PARAM = "SIM_WIND_TURB"
+WIND_PARAMS = (WIND_SPEED_PARAM, WIND_FROM_PARAM, WIND_TURBULENCE_PARAM)
+SEED_PARAM = "SIM_SEED"
+SEED_MAX = 2**31 - 1  # INT32 on the wire (MAV_PARAM_TYPE_INT32)
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,6 +86,52 @@ class SimParams:
         description=(
             "wall-clock wait for HIL_ACTUATOR_CONTROLS before a step counts as a stall"
             " (1000 ms as PX4 and its Gazebo plugin)"
+        ),
+        integer=True,
+    )
+    wind_speed_mps: float = param(
+        0.0,
+        name=WIND_SPEED_PARAM,
+        minimum=0.0,
+        maximum=50.0,
+        unit="m/s",
+        description=(
+            "mean horizontal wind speed; setting any SIM_WIND_* replaces the gust profile by the"
+            " steady wind they describe"
+        ),
+    )
+    wind_from_deg: float = param(
+        0.0,
+        name=WIND_FROM_PARAM,
+        minimum=0.0,
+        maximum=360.0,
+        unit="deg",
+        description=(
+            "direction the wind blows FROM, clockwise from north (meteorological, as ArduPilot's"
+            " SIM_WIND_DIR): 90 = from the east, air moving west"
+        ),
+    )
+    wind_turbulence_mps: float = param(
+        0.0,
+        name=WIND_TURBULENCE_PARAM,
+        minimum=0.0,
+        maximum=20.0,
+        unit="m/s",
+        description=(
+            "turbulence std: Dryden sigma_u = sigma_v = SIM_WIND_TURB, sigma_w = half of it"
+            " (CONTROL.md 8), scale lengths of 5 m height, V_ref = max(SIM_WIND_SPD, 1 m/s);"
+            " 0 = steady"
+        ),
+    )
+    seed: float = param(
+        0,
+        name=SEED_PARAM,
+        minimum=0,
+        maximum=SEED_MAX,
+        unit="1",
+        description=(
+            "seed of the gust, navigation-error and IMU-noise generators; starts at --seed; set"
+            " before lift-off it restarts them as a run launched with it would (refused in flight)"
         ),
         integer=True,
     )

@@ -23,13 +23,11 @@ from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
+from gcs.link import GcsLink, GcsTimeoutError
 from sim_bridge.geodesy import LocalTangentPlane, to_degE7
 
-GCS_SYSTEM_ID = 255
-GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER, as QGroundControl (§2.10)
 START_TIMEOUT_S = 30.0  # two Python processes importing numpy/scipy on a loaded 2-core machine
 
 
@@ -164,75 +162,33 @@ def running_sitl(**kwargs: object) -> Iterator[Sitl]:
         sitl.stop()
 
 
-class GroundStation:
-    """A pymavlink ground station bound where the FCU's GCS link sends."""
+class GroundStation(GcsLink):
+    """The library's ground-station link, bound where the FCU's GCS link sends, plus what the
+    tests inspect: every MISSION_ITEM_REACHED with the position at that moment, and (when
+    ``capture_frames``) every frame received, byte for byte."""
 
     def __init__(self, sitl: Sitl) -> None:
+        super().__init__(f"udpin:127.0.0.1:{sitl.ports.gcs_remote}", target_system=sitl.sysid)
         self.sitl = sitl
-        self.conn = mavutil.mavlink_connection(
-            f"udpin:127.0.0.1:{sitl.ports.gcs_remote}",
-            source_system=GCS_SYSTEM_ID,
-            source_component=GCS_COMPONENT_ID,
-            dialect="common",
-        )
-        self.target_system = sitl.sysid
-        self.target_component = 1
-        self.heartbeats = True
-        self._next_heartbeat_s = 0.0
-        self.latest: dict[str, mavlink2.MAVLink_message] = {}
-        self.statustexts: list[str] = []
-        self._chunk_id = 0
         self.reached: list[tuple[int, tuple[float, float, float] | None]] = []
-        self.frames: list[bytes] = []  # every frame received, byte for byte, when capturing
+        self.frames: list[bytes] = []
         self.capture_frames = False
+        self.listeners.append(self._note)
 
     @property
-    def mav(self) -> mavlink2.MAVLink:
-        return self.conn.mav
+    def latest(self) -> dict[str, mavlink2.MAVLink_message]:
+        return self.view.latest
 
-    def close(self) -> None:
-        self.conn.close()
-
-    # ---- receiving ----------------------------------------------------------------------
-
-    def _heartbeat_if_due(self) -> None:
-        now = time.monotonic()
-        if self.heartbeats and now >= self._next_heartbeat_s and self.conn.clients:
-            self._next_heartbeat_s = now + 1.0
-            self.mav.heartbeat_send(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    @property
+    def statustexts(self) -> list[str]:
+        return self.view.statustexts
 
     def _note(self, msg: mavlink2.MAVLink_message) -> None:
-        kind = msg.get_type()
-        if msg.get_srcComponent() == 1 or kind == "STATUSTEXT":
-            self.latest[kind] = msg
-        if kind == "STATUSTEXT":
-            # chunks of one long text share a non-zero id (§2.9): join them
-            if msg.id and self._chunk_id == msg.id and self.statustexts:
-                self.statustexts[-1] += msg.text
-            else:
-                self.statustexts.append(msg.text)
-            self._chunk_id = msg.id
-        elif kind == "MISSION_ITEM_REACHED":
+        if self.capture_frames:
+            self.frames.append(bytes(msg.get_msgbuf()))
+        if msg.get_type() == "MISSION_ITEM_REACHED" and msg.get_srcComponent() == 1:
             pos = self.latest.get("LOCAL_POSITION_NED")
             self.reached.append((msg.seq, None if pos is None else (pos.x, pos.y, pos.z)))
-
-    def receive(self, timeout_s: float) -> mavlink2.MAVLink_message | None:
-        """The next message within ``timeout_s`` (heartbeating meanwhile), or None."""
-        deadline = time.monotonic() + timeout_s
-        while True:
-            self._heartbeat_if_due()
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return None
-            msg = self.conn.recv_match(blocking=True, timeout=min(remaining, 0.1))
-            if msg is None:
-                continue
-            if msg.get_type() == "BAD_DATA":
-                continue
-            if self.capture_frames:
-                self.frames.append(bytes(msg.get_msgbuf()))
-            self._note(msg)
-            return msg
 
     def wait(
         self,
@@ -243,22 +199,13 @@ class GroundStation:
         what: str,
         from_component: int | None = 1,
     ) -> mavlink2.MAVLink_message:
-        """The first ``kind`` message satisfying ``predicate``; AssertionError after timeout."""
-        deadline = time.monotonic() + timeout_s
-        last = None
-        while time.monotonic() < deadline:
-            msg = self.receive(deadline - time.monotonic())
-            if msg is None or msg.get_type() != kind:
-                continue
-            if from_component is not None and msg.get_srcComponent() != from_component:
-                continue
-            last = msg
-            if predicate(msg):
-                return msg
-        raise AssertionError(
-            f"timed out after {timeout_s:g} s waiting for {what}; last {kind}: {last}; "
-            f"recent STATUSTEXT: {self.statustexts[-5:]}"
-        )
+        """:meth:`GcsLink.wait`, failing the test with the recent STATUSTEXTs on timeout."""
+        try:
+            return super().wait(
+                kind, predicate, timeout_s=timeout_s, what=what, from_component=from_component
+            )
+        except GcsTimeoutError as exc:
+            raise AssertionError(f"{exc}; recent STATUSTEXT: {self.statustexts[-5:]}") from None
 
     def wait_statustext(self, fragment: str, timeout_s: float = 5.0) -> str:
         """A STATUSTEXT containing ``fragment``, already received or arriving in time."""

@@ -263,7 +263,9 @@ def test_too_large_file_is_refused_with_a_counter(
     assert nak_code(reply) == NakCode.FAIL
     assert server.counters().oversize_refusals == 1
     assert "300-byte file limit" in (server.last_refusal or "")
-    assert (root / "big.json").stat().st_size == 239
+    # the upload is staged: nothing of it reached the folder, nothing was applied
+    assert not (root / "big.json").exists()
+    assert written == []
 
 
 def test_refused_profile_nak_on_terminate(root: Path) -> None:
@@ -274,6 +276,47 @@ def test_refused_profile_nak_on_terminate(root: Path) -> None:
     assert server.last_refusal == "bad.json: mean wind above the limit"
 
 
+def test_a_refused_upload_leaves_the_older_file_of_that_name(root: Path) -> None:
+    old = b'{"old": true}'
+    (root / "p.json").write_bytes(old)
+    server = FtpServer(root, on_written=lambda path, data: "not a profile")
+    assert nak_code(upload(Client(server), "p.json", b"junk")) == NakCode.FAIL
+    assert (root / "p.json").read_bytes() == old
+    assert sorted(p.name for p in root.iterdir()) == ["p.json"]  # no staging file left
+
+
+def test_the_file_appears_only_when_its_upload_is_closed_and_accepted(root: Path) -> None:
+    seen_on_disk: list[bool] = []
+    server = FtpServer(
+        root, on_written=lambda path, data: seen_on_disk.append(path.exists()) or None
+    )
+    client = Client(server)
+    session = client.send(Opcode.CREATE_FILE, data=b"new.json").session
+    client.send(Opcode.WRITE_FILE, session=session, data=b"{}")
+    assert not (root / "new.json").exists()
+    assert client.send(Opcode.TERMINATE_SESSION, session=session).opcode == Opcode.ACK
+    assert seen_on_disk == [False]  # validated before it replaces anything
+    assert (root / "new.json").read_bytes() == b"{}"
+
+
+def test_a_retry_is_replayed_but_a_restarted_client_is_answered_afresh(root: Path) -> None:
+    server = FtpServer(root)
+    listing = FtpPayload(1, 0, Opcode.LIST_DIRECTORY, 1, 0, 0, 0, b"/")
+    first = server.handle(listing, GCS, now_s=0.0)
+    assert nak_code(first) == NakCode.EOF  # the folder is empty
+    (root / "a.json").write_bytes(b"{}")
+    server.handle(FtpPayload(2, 0, Opcode.NONE, 0, 0, 0, 0, b""), GCS, now_s=1.0)
+    # a late copy of an older request, within the window of its first answer: replayed
+    assert server.handle(listing, GCS, now_s=1.5) == first
+    assert server.counters().repeated_requests == 1
+    # long after, the same seq and bytes come from a new client that started again at 1
+    fresh = server.handle(listing, GCS, now_s=40.0)
+    assert fresh.opcode == Opcode.ACK and b"a.json" in fresh.data
+    # and that client's retry of its last request is replayed however late it comes
+    assert server.handle(listing, GCS, now_s=100.0) == fresh
+    assert server.counters().repeated_requests == 2
+
+
 def test_sessions_run_out_and_reset_frees_them(
     server: FtpServer, written: list[tuple[Path, bytes]]
 ) -> None:
@@ -282,7 +325,10 @@ def test_sessions_run_out_and_reset_frees_them(
     assert ids == [0, 1, 2, 3]
     assert nak_code(client.send(Opcode.CREATE_FILE, data=b"f4")) == NakCode.NO_SESSIONS_AVAILABLE
     assert client.send(Opcode.RESET_SESSIONS).opcode == Opcode.ACK
-    assert len(written) == 4
+    # uploads the client abandoned are dropped, never applied (pymavlink resets at start)
+    assert written == []
+    assert server.counters().uploads_discarded == 4
+    assert not any(server.root.iterdir())
     assert client.send(Opcode.CREATE_FILE, data=b"f4").session == 0
     assert nak_code(client.send(Opcode.WRITE_FILE, session=7, data=b"x")) == NakCode.INVALID_SESSION
 

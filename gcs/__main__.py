@@ -1,0 +1,7 @@
+"""``python -m gcs`` is ``mars-gcs``."""
+
+import sys
+
+from gcs.cli import main
+
+sys.exit(main())
