@@ -2,7 +2,9 @@
 
 ``python -m fcu`` (started by ``mars-sitl run``): binds the GCS link (18570+i, sends to
 ``--gcs-port``), the API link (14580+i, sends to ``--api-port``) and an ephemeral port for the
-HIL link to the simulator at 4560+i; prints the ports and ``ready``. Bad input or a taken port:
+HIL link to the simulator at 4560+i; prints the ports and ``ready``. ``--signing-key FILE``:
+the ground links sign and require MAVLink 2 signatures (the path is passed, never the key,
+because command lines are visible to every user in ``ps``). Bad input or a taken port:
 one sentence on stderr, exit code 2.
 """
 
@@ -30,9 +32,13 @@ from sim_bridge.mavlink_link import LOOPBACK, PortInUseError, UdpLink, bind_udp
 from sim_bridge.param_server import MAV_PARAM_TYPE_INT32, decode_bytewise
 from sim_bridge.params import with_params
 from sim_bridge.ports import instance_ports
+from sim_bridge.signing import SigningKeyError, load_key_file
 from sim_bridge.stop_signal import stop_on_signals
 
 EXIT_BAD_INPUT = 2
+# MAVLink 2 signing link ids (§4.4: PX4 uses the link's instance); the HIL link is unsigned.
+GCS_LINK_ID = 1
+API_LINK_ID = 2
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,6 +57,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="the run's seed (log metadata)")
     p.add_argument("--gusts", default="calm", help="the run's gust profile (log attachment)")
     p.add_argument("--speed", default="1", help="the run's speed (log metadata)")
+    p.add_argument(
+        "--signing-key",
+        type=Path,
+        default=None,
+        help="file with the MAVLink 2 signing key (32 raw bytes or 64 hex digits)",
+    )
     return p
 
 
@@ -73,6 +85,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"system id {system_id} is outside 1..255")
         if not (math.isfinite(args.rate) and 10.0 <= args.rate <= 2000.0):
             raise ValueError(f"rate must be between 10 and 2000 Hz, got {args.rate:g}")
+        signing_key = None
+        if args.signing_key is not None:
+            signing_key = load_key_file(
+                args.signing_key, warn=lambda text: print(f"fcu: {text}", file=sys.stderr)
+            )
         defaults = instance_ports(i)
 
         def chosen(value: int | None, default: int, flag: str) -> int:
@@ -89,32 +106,33 @@ def main(argv: Sequence[str] | None = None) -> int:
         sockets.append(api_sock)
         hil_sock = bind_udp(args.bind, 0, "FCU HIL link")
         sockets.append(hil_sock)
-    except (PortInUseError, ValueError) as exc:
+    except (PortInUseError, ValueError, SigningKeyError) as exc:
         for sock in sockets:
             sock.close()
         print(f"fcu: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     sim_host = LOOPBACK if args.bind in ("0.0.0.0", "") else args.bind
 
-    def link(name: str, sock: socket.socket, remote: tuple[str, int]) -> UdpLink:
+    def link(name: str, sock: socket.socket, remote: tuple[str, int], link_id: int) -> UdpLink:
         return UdpLink(
             name,
             sock,
             remote=remote,
             source_system=system_id,
             source_component=AUTOPILOT_COMPONENT_ID,
+            link_id=link_id,
         )
 
     links = FcuLinks(
-        hil=link("hil", hil_sock, (sim_host, sim_port)),
-        gcs=link("gcs", gcs_sock, (LOOPBACK, gcs_remote)),
-        api=link("api", api_sock, (LOOPBACK, api_remote)),
+        hil=link("hil", hil_sock, (sim_host, sim_port), 0),
+        gcs=link("gcs", gcs_sock, (LOOPBACK, gcs_remote), GCS_LINK_ID),
+        api=link("api", api_sock, (LOOPBACK, api_remote), API_LINK_ID),
     )
     fcu_params = with_params(FcuParams(), {"CTRL_TYPE": controller_type(args.controller)})
     flight_log = None
     if args.log is not None:
         try:
-            flight_log = open_flight_log(args, system_id, links)
+            flight_log = open_flight_log(args, system_id, links, signed=signing_key is not None)
         except (OSError, GustProfileError) as exc:
             for each in links.all():
                 each.close()
@@ -127,7 +145,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         fcu_params=fcu_params,
         ltp=LocalTangentPlane(),
         flight_log=flight_log,
+        signing_key=signing_key,
     )
+    del signing_key  # the links hold it; nothing else may
     if flight_log is not None:
         flight_log.attach("parameters.params", parameter_file(node, system_id), "text/plain")
         root = logging.getLogger()
@@ -148,16 +168,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         f" {counters.commands} commands, {counters.forwarded} forwarded",
         flush=True,
     )
+    signing = node.signing_summary()
+    if signing["signing"] == "on" or counters.signing_changes:
+        rejected = sum(link.counters.signing.rejected for link in links.ground())
+        print(
+            f"fcu: signing {signing['signing']}, {rejected} unsigned or badly signed frames"
+            f" rejected, {counters.signing_changes} key changes",
+            flush=True,
+        )
     for each in links.all():
         each.close()
     if flight_log is not None:
         flight_log.attach("parameters-final.params", parameter_file(node, system_id), "text/plain")
+        flight_log.metadata("signing", signing)
         flight_log.close()
         print(f"fcu: log {args.log}", flush=True)
     return 0
 
 
-def open_flight_log(args: argparse.Namespace, system_id: int, links: FcuLinks) -> FlightLog:
+def open_flight_log(
+    args: argparse.Namespace, system_id: int, links: FcuLinks, *, signed: bool = False
+) -> FlightLog:
     """The run's MCAP file with its metadata and the gust profile attached."""
     profile = resolve_gust_profile(args.gusts)
     config = {
@@ -171,6 +202,8 @@ def open_flight_log(args: argparse.Namespace, system_id: int, links: FcuLinks) -
         "gusts": args.gusts,
         "gust_profile_sha256": hashlib.sha256(profile.to_json().encode()).hexdigest(),
     }
+    if signed:
+        config["signing"] = "on"  # never the key nor its file's name
     recorder = Recorder(args.log, metadata=run_metadata(config))
     udp = {
         name: f"{link.sock.getsockname()[0]}:{link.local_port}"

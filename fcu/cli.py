@@ -35,6 +35,7 @@ from sim_bridge.gust_profile import (
     resolve_gust_profile,
 )
 from sim_bridge.ports import VehiclePorts, instance_ports
+from sim_bridge.signing import SigningKeyError, load_key_file
 from sim_bridge.speed_factor import parse_speed
 
 DEFAULT_GUSTS = "S2_moderate"
@@ -184,6 +185,14 @@ def add_sitl_arguments(
     )
     parser.add_argument(
         "--api-bind-port", type=arg_types.udp_port, default=None, help="default 14580+instance"
+    )
+    parser.add_argument(
+        "--signing-key",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="MAVLink 2 signing key (32 raw bytes or 64 hex digits): the ground links sign "
+        "and accept only signed frames",
     )
 
 
@@ -354,6 +363,9 @@ def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> La
         f"--api-bind-port={ports.api_bind}",
         f"--api-port={ports.api_remote}",
     ]
+    if getattr(args, "signing_key", None) is not None:
+        # the path, not the key: command lines are visible to every user in ps
+        fcu_args.append(f"--signing-key={args.signing_key.resolve()}")
     if log_path is not None:
         fcu_args += [
             f"--log={log_path}",
@@ -367,9 +379,26 @@ def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> La
         f"  GCS link  udp 127.0.0.1:{ports.gcs_bind} -> 127.0.0.1:{ports.gcs_remote}\n"
         f"  API link  udp 127.0.0.1:{ports.api_bind} -> 127.0.0.1:{ports.api_remote}\n"
         f"  simulator udp 127.0.0.1:{ports.sim} (HIL lockstep)\n"
-        f"  log       {log_path if log_path is not None else 'off (--no-log)'}"
+        + (
+            "  signing   on: the GCS and API links sign and require MAVLink 2 signatures\n"
+            if getattr(args, "signing_key", None) is not None
+            else ""
+        )
+        + f"  log       {log_path if log_path is not None else 'off (--no-log)'}"
     )
     return LaunchPlan(ports, sysid, log_path, tuple(sim_args), tuple(fcu_args), banner)
+
+
+def signing_key(args: argparse.Namespace) -> bytes | None:
+    """The ``--signing-key`` file's key (checked before anything starts), or None."""
+    if args.signing_key is None:
+        return None
+    try:
+        return load_key_file(
+            args.signing_key, warn=lambda text: print(f"mars-sitl: {text}", file=sys.stderr)
+        )
+    except SigningKeyError as exc:
+        raise CliError(str(exc)) from None
 
 
 def run_sitl_command(args: argparse.Namespace) -> int:
@@ -377,6 +406,7 @@ def run_sitl_command(args: argparse.Namespace) -> int:
         resolve_gust_profile(args.gusts)  # refuse a bad profile before starting anything
     except GustProfileError as exc:
         raise CliError(str(exc)) from None
+    signing_key(args)  # a bad key file is refused here; the FCU reads the file itself
     plan = launch_plan(args)
     try:
         return run_sitl(plan.sim_args, plan.fcu_args, plan.banner)
@@ -403,6 +433,7 @@ def run_fly(args: argparse.Namespace) -> int:
         gusts = gust_file(args.gusts)
     except (MissionFileError, GustProfileError) as exc:
         raise CliError(str(exc)) from None
+    key = signing_key(args)
     plan = launch_plan(args, sim_gusts="calm")
     assert plan.log_path is not None  # fly always logs
     print(plan.banner, flush=True)
@@ -410,7 +441,7 @@ def run_fly(args: argparse.Namespace) -> int:
     try:
         with sitl_children(plan.sim_args, plan.fcu_args) as (sim, fcu):
             url = f"udpin:127.0.0.1:{plan.ports.api_remote}"
-            with GcsLink(url, target_system=plan.sysid) as link:
+            with GcsLink(url, target_system=plan.sysid, signing_key=key) as link:
                 outcome = fly_mission(
                     link,
                     mission,

@@ -31,6 +31,7 @@ AUTOPILOT_VERSION_ID = mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION
 HOME_POSITION_ID = mavlink2.MAVLINK_MSG_ID_HOME_POSITION
 MESSAGE_INTERVAL_ID = mavlink2.MAVLINK_MSG_ID_MESSAGE_INTERVAL
 HEARTBEAT_ID = mavlink2.MAVLINK_MSG_ID_HEARTBEAT
+_UINT16_MAX = 0xFFFF  # a message id field
 
 ACCEPTED = mavlink2.MAV_RESULT_ACCEPTED
 DENIED = mavlink2.MAV_RESULT_DENIED
@@ -332,7 +333,13 @@ class Commander:
         ):
             return CommandOutcome(ACCEPTED, send=(SendMessage(wanted),))
         if wanted == MESSAGE_INTERVAL_ID:
-            return CommandOutcome(ACCEPTED, send=(SendMessage(wanted, req.params[1]),))
+            # param2 names the message whose interval is asked: a uint16 id on the wire
+            about = req.params[1]
+            if not (math.isfinite(about) and about == int(about) and 0 <= about <= _UINT16_MAX):
+                return CommandOutcome(
+                    DENIED, f"request message refused: interval of message id {about!r}"
+                )
+            return CommandOutcome(ACCEPTED, send=(SendMessage(wanted, about),))
         return CommandOutcome(UNSUPPORTED)
 
     def _request_capabilities(

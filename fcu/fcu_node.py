@@ -59,6 +59,7 @@ from sim_bridge.geodesy import LocalTangentPlane
 from sim_bridge.mavlink_link import Router, UdpLink, message_target
 from sim_bridge.param_server import ParameterServer
 from sim_bridge.param_service import PARAM_MESSAGES, addressed_to, handle_param_message
+from sim_bridge.signing import KEY_LEN_B
 from sim_bridge.state import VehicleState
 from sim_bridge.statustext import StatusTexts
 from sim_bridge.truth_record import TRUTH_ARRAY_NAME, decode_truth
@@ -67,6 +68,7 @@ from sim_bridge.vehicle import VehicleParams
 AUTOPILOT_COMPONENT_ID = 1  # QGC and MAVSDK only take component 1 for the autopilot (§2.1)
 HEARTBEAT_PERIOD_S = 1.0
 MISSION_CURRENT_PERIOD_S = 1.0  # §2.6: streamed at 1 Hz and on change
+SIGNING_REPORT_PERIOD_S = 10.0  # rejected-frame counts: at the first, then at most this often
 FLIGHT_SW_VERSION = (0, 1, 0)
 FIRMWARE_VERSION_TYPE_DEV = 0
 CAPABILITIES = (
@@ -105,6 +107,8 @@ class FcuCounters:
     forwarded: int = 0
     rejected_nav: int = 0  # ODOMETRY that could not be read or was not finite: not flown on
     handler_errors: int = 0  # messages whose handling raised: reported, the process goes on
+    signing_changes: int = 0  # keys installed or removed by SETUP_SIGNING
+    setup_signing_refused: int = 0  # SETUP_SIGNING not for us, untrusted, or malformed
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,6 +136,7 @@ class FcuNode:
         fcu_params: FcuParams,
         ltp: LocalTangentPlane,
         flight_log: FlightLog | None = None,
+        signing_key: bytes | None = None,
     ) -> None:
         self.links = links
         self.system_id = system_id
@@ -165,6 +170,9 @@ class FcuNode:
         self._next_mission_current_s = 0.0
         self._last_mission_current: tuple[int, int, int] | None = None
         self._status_texts = StatusTexts()
+        self._signing_reported: dict[str, int] = {}
+        self._next_signing_report_s = 0.0
+        self.set_signing_key(signing_key)
         self.flight_log = flight_log
         if flight_log is not None:
             self.loop.tracing = True
@@ -195,8 +203,15 @@ class FcuNode:
     def _arm_check(self) -> ArmCheck:
         now = time.perf_counter()
         fresh = self.sim_watch.last_seen_s is not None and not self.sim_watch.lost
-        fresh = fresh and now - (self.sim_watch.last_seen_s or 0.0) < self.sim_watch.timeout_s
+        recent = now - (self.sim_watch.last_seen_s or 0.0) < self.sim_watch.timeout_s
+        fresh = fresh and (recent or self._sim_data_waiting())
         return ArmCheck(nav_ok=self.nav is not None and fresh, sim_ok=fresh)
+
+    def _sim_data_waiting(self) -> bool:
+        """Something from the simulator is in the HIL socket, not read yet: when this process
+        was descheduled after its last select(), the silence it measures is its own."""
+        ready, _, _ = select.select([self.links.hil], [], [], 0.0)
+        return bool(ready)
 
     def _param_guard(self, name: str, value: float) -> str | None:
         del value
@@ -285,7 +300,15 @@ class FcuNode:
             arming_checks_ok=True,
             stalls=self.counters.stalls,
             system_status=self._heartbeat().system_status,
+            comm_errors=self.comm_errors(),
+            comm_received=sum(link.counters.rx_messages for link in self.links.ground()),
         )
+
+    def comm_errors(self) -> int:
+        """SYS_STATUS ``errors_comm``: frames the ground links refused (unparsable, or by
+        signing) plus SETUP_SIGNING requests refused, since boot."""
+        refused = sum(link.counters.rejected for link in self.links.ground())
+        return refused + self.counters.setup_signing_refused
 
     def _send_message_by_id(self, link: UdpLink, message_id: int, param: float) -> None:
         if message_id == cmd.AUTOPILOT_VERSION_ID:
@@ -337,6 +360,9 @@ class FcuNode:
             self._from_sim(kind, msg)
             return
         self.router.learn(msg, link)
+        if kind == "SETUP_SIGNING":
+            self._setup_signing(link, msg)  # never logged, never forwarded
+            return
         if self.flight_log is not None:
             self.flight_log.message(msg)
         now = time.perf_counter()
@@ -358,6 +384,8 @@ class FcuNode:
             self._param(link, msg)
 
     def _forward(self, came_from: UdpLink, msg: mavlink2.MAVLink_message) -> None:
+        if msg.get_type() == "SETUP_SIGNING":
+            return  # a key travels one trusted hop only (§4.4)
         targets = self.router.forward_targets(msg, came_from, self.links.all())
         if not targets:
             return
@@ -602,15 +630,86 @@ class FcuNode:
         if reply.changed is not None:
             self._apply_params()
 
+    # ---- message signing (mavlink-protocol.md §4.4) -------------------------------------
+
+    def set_signing_key(self, key: bytes | None, initial_timestamp: int = 0) -> None:
+        """Sign the ground links (GCS and API) with ``key`` and require it from their peers;
+        None: no signing. The HIL link is the private loopback link to our own simulator and
+        stays unsigned; what the FCU forwards from it to the ground is signed on the way out."""
+        for link in self.links.ground():
+            link.set_signing_key(key, initial_timestamp)
+
+    @property
+    def signing_on(self) -> bool:
+        return self.links.gcs.signing.active
+
+    def _setup_signing(self, link: UdpLink, msg: mavlink2.MAVLink_message) -> None:
+        """SETUP_SIGNING addressed to us over a trusted link (a correctly signed frame, or any
+        ground link while no key is loaded, as PX4 without a key on USB) installs the key;
+        an all-zero key with a zero timestamp removes it. Answered by a STATUSTEXT (the
+        message has no ACK); the key is never logged, printed or forwarded."""
+        if msg.target_system != self.system_id or msg.target_component not in (
+            0,
+            AUTOPILOT_COMPONENT_ID,
+        ):
+            self.counters.setup_signing_refused += 1
+            return
+        if link.signing.active and not msg.get_signed():
+            self.counters.setup_signing_refused += 1  # only RADIO_STATUS gets here unsigned
+            return
+        key = bytes(msg.secret_key)
+        if len(key) != KEY_LEN_B:
+            self.counters.setup_signing_refused += 1
+            self.status(mavlink2.MAV_SEVERITY_WARNING, "SETUP_SIGNING refused: bad key length")
+            return
+        removing = not any(key)
+        if removing and msg.initial_timestamp != 0:
+            self.counters.setup_signing_refused += 1
+            self.status(
+                mavlink2.MAV_SEVERITY_WARNING,
+                "SETUP_SIGNING refused: an all-zero key needs a zero timestamp",
+            )
+            return
+        self.counters.signing_changes += 1
+        self.set_signing_key(None if removing else key, msg.initial_timestamp)
+        text = "signing disabled" if removing else "signing key installed"
+        if self.flight_log is not None:
+            self.flight_log.event(self.t_s, "signing", text=text)
+        self.status(mavlink2.MAV_SEVERITY_NOTICE, text)
+
+    def _report_signing(self, now: float) -> None:
+        """A STATUSTEXT when a ground link rejected frames: at once for the first, then at
+        most every SIGNING_REPORT_PERIOD_S while the count grows."""
+        if now < self._next_signing_report_s:
+            return
+        for link in self.links.ground():
+            c = link.counters.signing
+            rejected = c.rejected
+            if rejected == self._signing_reported.get(link.name, 0):
+                continue
+            self._signing_reported[link.name] = rejected
+            self._next_signing_report_s = now + SIGNING_REPORT_PERIOD_S
+            self.status(
+                mavlink2.MAV_SEVERITY_WARNING,
+                f"signing: {link.name} link rejected {rejected} frames"
+                f" ({c.unsigned_rejected} unsigned, {c.bad_signature_rejected} bad signature,"
+                f" {c.old_timestamp_rejected} old timestamp)",
+            )
+
+    def signing_summary(self) -> dict[str, str]:
+        """The signing counters of the ground links, for the log's metadata (no key)."""
+        summary = {"signing": "on" if self.signing_on else "off"}
+        for link in self.links.ground():
+            for name, value in link.counters.signing.as_strings().items():
+                summary[f"{link.name}_{name}"] = value
+        summary["signing_changes"] = str(self.counters.signing_changes)
+        summary["setup_signing_refused"] = str(self.counters.setup_signing_refused)
+        return summary
+
     # ---- wall-clock duties --------------------------------------------------------------
 
     def housekeeping(self, now: float) -> None:
-        if now >= self._next_heartbeat_s:
-            self._next_heartbeat_s = now + HEARTBEAT_PERIOD_S
-            heartbeat = self._heartbeat()
-            self.send_ground(heartbeat)
-            if self.sim_watch.last_seen_s is None or self.sim_watch.lost:
-                self.links.hil.send(heartbeat)  # the simulator starts on our first heartbeat
+        self._heartbeat_if_due(now)
         due = self.streams.due(now)
         if due:
             snap = self.snapshot()
@@ -626,21 +725,47 @@ class FcuNode:
             if last is None or current != last[:2] or self.nav_out.mission_state != last[2]:
                 self._send_mission_current()
         self._send_mission(self.missions.tick(now), None)
+        self._report_signing(now)
         self._failsafes(now)
         if self.flight_log is not None:
             self.flight_log.write_pending()
             self.flight_log.clock(now, self.counters.stalls)
 
+    def _heartbeat_if_due(self, now: float) -> None:
+        """The 1 Hz HEARTBEAT (wall clock), to the ground and, until it answers, the simulator."""
+        if now < self._next_heartbeat_s:
+            return
+        self._next_heartbeat_s = now + HEARTBEAT_PERIOD_S
+        heartbeat = self._heartbeat()
+        self.send_ground(heartbeat)
+        if self.sim_watch.last_seen_s is None or self.sim_watch.lost:
+            self.links.hil.send(heartbeat)  # the simulator starts on our first heartbeat
+
     def _failsafes(self, now: float) -> None:
-        if self.sim_watch.check(now):
+        silence = self.sim_watch.silence_s(now)
+        timed_out = silence is not None and silence >= self.sim_watch.timeout_s
+        sim_lost = (
+            timed_out
+            and not self.sim_watch.lost
+            and not self._sim_data_waiting()
+            and self.sim_watch.check(now)
+        )
+        if sim_lost:
             self.counters.sim_losses += 1
             self.status(
                 mavlink2.MAV_SEVERITY_CRITICAL,
                 f"simulator data lost for {self.sim_watch.timeout_s:g} s",
             )
+        # In the air the vehicle stays armed in its mode: without a plant it can neither land
+        # nor fall, and a disarm would be a crash on a real vehicle; it reports CRITICAL until
+        # the simulator is back or the run is stopped.
         if self.sim_watch.lost and self.commander.armed and self.navigator.on_ground:
             self.commander.disarm()
             self.status(mavlink2.MAV_SEVERITY_CRITICAL, "no simulator data: disarmed on ground")
+        if sim_lost:
+            # the state is CRITICAL from now: say so at once, not at the next 1 Hz heartbeat
+            self._next_heartbeat_s = now
+            self._heartbeat_if_due(now)
         if self.gcs_watch.check(now):
             self._gcs_lost()
 

@@ -50,13 +50,17 @@ class FcuParams:
         description="action on GCS loss when airborne: 0 none, 1 hold, 2 RTL, 3 land",
         integer=True,
     )
+    # 0.5 s, not PX4's 1 s poll: a dead simulator must be reported CRITICAL (STATUSTEXT and
+    # HEARTBEAT) within 1 s of wall time, and detection alone would use up a 1 s timeout.
+    # 0.5 s is still 200 steps at 400 Hz and several times the longest scheduling pause of a
+    # loaded 2-core machine; a sim stall (SIM_STALL_MS, 1 s) is reported as a loss either way.
     sim_timeout_s: float = param(
-        1.0,
+        0.5,
         name="FS_SIM_TIMEOUT",
         minimum=0.1,
         maximum=30.0,
         unit="s",
-        description="wall time without simulator data before it is reported lost (PX4 polls 1 s)",
+        description="wall time without simulator data before it is reported lost (CRITICAL)",
     )
 
 

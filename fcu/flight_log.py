@@ -23,6 +23,7 @@ from logs import foxglove_schemas as fox
 from logs import topics
 from logs.recorder import Recorder
 from sim_bridge.frames import enu_to_ned, quat_enu_flu_to_ned_frd, quat_from_euler_zyx
+from sim_bridge.signing import SETUP_SIGNING_ID, frame_message_id
 from sim_bridge.state import VehicleState
 from sim_bridge.truth_record import TruthSample
 
@@ -37,6 +38,8 @@ _LINK_ENDS = {"gcs": ("gcs", "fcu"), "api": ("api", "fcu"), "hil": ("sim", "fcu"
 _NOT_DECODED = frozenset(
     {"HIL_SENSOR", "HIL_STATE_QUATERNION", "ODOMETRY", "HIL_ACTUATOR_CONTROLS", "DEBUG_FLOAT_ARRAY"}
 )
+# SETUP_SIGNING carries the signing key: it is never written, raw or decoded (§4.4).
+_NEVER_LOGGED = frozenset({"SETUP_SIGNING"})
 
 
 def _pose_ned(state: VehicleState) -> tuple[list[float], list[float]]:
@@ -90,7 +93,10 @@ class FlightLog:
         return channel
 
     def frame(self, link: str, frame: bytes, *, received: bool) -> None:
-        """One MAVLink frame, exactly as it crossed ``link`` (written by write_pending)."""
+        """One MAVLink frame, exactly as it crossed ``link`` (written by write_pending);
+        SETUP_SIGNING frames are left out: they carry the signing key."""
+        if frame_message_id(frame) == SETUP_SIGNING_ID:
+            return
         topic, meta = self._raw_channel(link, received)
         self._pending_frames.append((topic, meta, frame, self._log_time()))
 
@@ -108,7 +114,8 @@ class FlightLog:
 
     def message(self, msg: mavlink2.MAVLink_message) -> None:
         """A decoded message (received, or sent on a ground link), except the lockstep ones."""
-        if msg.get_type() not in _NOT_DECODED:
+        kind = msg.get_type()
+        if kind not in _NOT_DECODED and kind not in _NEVER_LOGGED:
             self.recorder.mavlink(msg, self._log_time())
 
     # ---- flight -------------------------------------------------------------------------
@@ -301,6 +308,10 @@ class FlightLog:
 
     def attach(self, name: str, data: bytes, media_type: str) -> None:
         self.recorder.attach(name, data, media_type, self._log_time())
+
+    def metadata(self, name: str, values: Mapping[str, str]) -> None:
+        """A metadata record beside ``run`` (written at the end: the signing counters)."""
+        self.recorder.add_metadata(name, values)
 
     def close(self) -> None:
         self.write_pending()

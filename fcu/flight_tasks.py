@@ -5,10 +5,13 @@ vehicle) and answers ``reference_at(t_s)`` in absolute simulated time and ``arri
 (its motion is over; it then holds its final point). Every task joins the reference it starts
 from in position and all four derivatives, so a chain of tasks is a C4 reference:
 
-- :func:`takeoff_task`, :func:`goto_task`: rest-to-rest moves through
+- :func:`goto_task`: rest-to-rest moves through
   :class:`fcu.trajectory_waypoints.WaypointTrajectory`, within the speed, acceleration and
   yaw-rate limits. The flat controller has no tilt limit of its own, so every move must go
   through those limits: a rest-to-rest step of a few metres with a high acceleration diverges.
+- :func:`takeoff_task`: a vertical :class:`ClimbTask` that leaves the ground promptly and
+  climbs within :data:`VERTICAL_ACCEL_MPS2` (see there), so the thrust keeps the margin the tilt
+  into the wind needs from the moment the skids come free.
 - :class:`BrakeTask`: from a moving reference to rest, within the acceleration limit.
 - :class:`LandTask`: a vertical descent at the landing speed to the ground altitude: C4 ramps
   into and out of a constant sink rate, ending at rest exactly at the ground. It is the same
@@ -22,6 +25,7 @@ Frames: world ENU, yaw from east counter-clockwise (rad, continuous, not wrapped
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from enum import Enum
@@ -41,6 +45,24 @@ _STILL_ACC_MPS2 = 1e-6
 _STILL_YAW_RATE_RAD_S = 1e-6
 _SAME_POS_M = 1e-6  # closer than this, a move is no move
 _SAME_YAW_RAD = 1e-9
+
+VERTICAL_ACCEL_MPS2 = 0.5
+"""Vertical acceleration limit (m/s^2) of take-offs, also capped by NAV_ACCEL. Near the ground
+the vehicle may need its full tilt into the wind at once (it leaves the skids level), and a
+vertical acceleration a_z at tilt theta needs a thrust per mass of (g_m + a_z + c_z v_z) /
+cos(theta) within the TW_MAX limit of 1.3 g_m = 4.82 m/s^2. At 25 deg of tilt (a 12 m/s wind)
+that leaves 4.82 cos 25 - 3.711 = 0.66 m/s^2, of which heave drag at the ~1 m/s take-off climb
+takes 0.12: 0.5 m/s^2 stays inside it. NAV_ACCEL (1 m/s^2) does not: in the S2 gusts (7 m/s
+at lift-off, 16 deg) a take-off at 1 m/s^2 held the thrust at its limit for 1.2 s and fell
+12 cm behind its reference."""
+
+LIFTOFF_RAMP_S = 0.25
+"""Time (s) in which a take-off's vertical acceleration builds up to its limit. A take-off
+starts from rest on the ground, so its reference leaves the ground only as fast as its
+acceleration grows; with NAV_ACCEL's C4 velocity ramp it took 0.68 s to rise 8 mm, and a
+vehicle skimming the ground at hover thrust touches it again, which levels it on its skids and
+undoes the tilt it had built against the wind. This ramp has the reference 8 mm up after 0.3 s
+and 4.5 cm up after 0.55 s."""
 
 
 class TaskKind(Enum):
@@ -148,6 +170,96 @@ def _move(
     return TrajectoryTask(kind, trajectory, t0_s)
 
 
+def _smoothstep_c4_integral2(tau: float) -> float:
+    """The double integral of the C4 smoothstep from 0, continued as for the single one:
+    tau^7 (3 - 7.5 tau + 7.5 tau^2 - 3.5 tau^3 + 7/11 tau^4) on [0, 1], 3/22 + tau (tau - 1) / 2
+    after 1 (the integral of tau - 1/2 from 1)."""
+    if tau <= 0.0:
+        return 0.0
+    if tau >= 1.0:
+        return 3.0 / 22.0 + 0.5 * tau * (tau - 1.0)
+    return tau**7 * (3.0 + tau * (-7.5 + tau * (7.5 + tau * (-3.5 + tau * (7.0 / 11.0)))))
+
+
+class ClimbTask:
+    """A vertical rest-to-rest move from the still ``start`` to the ENU altitude ``alt_enu_m``.
+
+    The vertical acceleration is a pulse A (s(u) - s(u - T1/tau)) up and the same pulse down
+    Tc later, with s the C4 smoothstep and u = (t - t0) / tau: it builds up to A within
+    ``tau`` = LIFTOFF_RAMP_S, so the reference leaves the ground promptly, then holds A until
+    the climb rate is V = A T1, cruises at V and stops the same way, V Tc = the height. A is
+    min(NAV_ACCEL, VERTICAL_ACCEL_MPS2); V is NAV_SPEED or less, so that the climb just
+    reaches its top speed when the height is too short for a cruise. Position, velocity,
+    acceleration, jerk and snap are closed forms (single and double integrals of s), so the
+    reference is C4 and ends at rest exactly at ``alt_enu_m`` after Tc + T1 + tau.
+    """
+
+    __slots__ = ("_accel", "_end", "_offsets", "_ramp_s", "_start", "_t0_s", "duration_s")
+
+    def __init__(
+        self, t0_s: float, start: FlatReference, alt_enu_m: float, params: NavParams
+    ) -> None:
+        self._t0_s = t0_s
+        self._start = still(start)
+        x, y, z = self._start.pos_enu_m
+        height = alt_enu_m - z
+        accel = min(params.accel_mps2, VERTICAL_ACCEL_MPS2)
+        tau = LIFTOFF_RAMP_S
+        # without a cruise the height is A T1 (T1 + tau); a cruise only if that needs V > speed
+        t1 = 0.5 * (-tau + math.sqrt(tau * tau + 4.0 * abs(height) / accel))
+        speed = min(params.speed_mps, accel * t1)
+        t1 = speed / accel
+        tc = abs(height) / speed
+        self._accel = math.copysign(accel, height)
+        self._ramp_s = tau
+        self._offsets = ((0.0, 1.0), (t1 / tau, -1.0), (tc / tau, -1.0), ((tc + t1) / tau, 1.0))
+        self.duration_s = tc + t1 + tau
+        self._end = FlatReference.hold((x, y, alt_enu_m), self._start.yaw_rad)
+
+    @property
+    def kind(self) -> TaskKind:
+        return TaskKind.TAKEOFF
+
+    @property
+    def end_s(self) -> float:
+        """Absolute time (s) at which the climb ends."""
+        return self._t0_s + self.duration_s
+
+    def reference_at(self, t_s: float) -> FlatReference:
+        if t_s >= self.end_s:
+            return self._end
+        if t_s <= self._t0_s:
+            return self._start
+        tau = self._ramp_s
+        u = (t_s - self._t0_s) / tau
+        pos = vel = acc = jerk = snap = 0.0
+        for offset, sign in self._offsets:
+            v = u - offset
+            if v <= 0.0:
+                continue
+            s = smoothstep_c4(v)
+            pos += sign * _smoothstep_c4_integral2(v)
+            vel += sign * smoothstep_c4_integral(v)
+            acc += sign * s[0]
+            jerk += sign * s[1]
+            snap += sign * s[2]
+        a = self._accel
+        x, y, z = self._start.pos_enu_m
+        return FlatReference(
+            (x, y, z + a * tau * tau * pos),
+            (0.0, 0.0, a * tau * vel),
+            (0.0, 0.0, a * acc),
+            (0.0, 0.0, a * jerk / tau),
+            (0.0, 0.0, a * snap / (tau * tau)),
+            self._start.yaw_rad,
+            0.0,
+            0.0,
+        )
+
+    def arrived(self, t_s: float) -> bool:
+        return t_s >= self.end_s
+
+
 def takeoff_task(
     t0_s: float,
     start: FlatReference,
@@ -155,11 +267,23 @@ def takeoff_task(
     yaw_rad: float | None,
     params: NavParams,
 ) -> FlightTask:
-    """Climb (or descend) vertically from the still ``start`` to the ENU altitude ``alt_enu_m``."""
-    x, y, _ = start.pos_enu_m
-    return _move(
-        TaskKind.TAKEOFF, t0_s, start, (x, y, alt_enu_m), yaw_rad, params.speed_mps, params
-    )
+    """Climb (or descend) vertically from the still ``start`` to the ENU altitude ``alt_enu_m``.
+
+    Within VERTICAL_ACCEL_MPS2 either way: a :class:`ClimbTask`, or, when the heading changes
+    too, a rest-to-rest move with that acceleration limit.
+    """
+    x, y, z = start.pos_enu_m
+    dyaw = 0.0 if yaw_rad is None else math.remainder(yaw_rad - start.yaw_rad, math.tau)
+    if abs(dyaw) >= _SAME_YAW_RAD:
+        vertical = dataclasses.replace(
+            params, accel_mps2=min(params.accel_mps2, VERTICAL_ACCEL_MPS2)
+        )
+        return _move(
+            TaskKind.TAKEOFF, t0_s, start, (x, y, alt_enu_m), yaw_rad, params.speed_mps, vertical
+        )
+    if abs(alt_enu_m - z) < _SAME_POS_M:
+        return HoldTask(start)
+    return ClimbTask(t0_s, start, alt_enu_m, params)
 
 
 def goto_task(

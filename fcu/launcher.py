@@ -5,6 +5,11 @@ prints ``ready`` once its ports are bound; a child that exits before that has pr
 sentence on stderr (a taken port, bad input), which becomes our error. Once both are ready we
 print the ports and ``ready``, then wait for Ctrl-C, SIGTERM, the end of ``--duration``
 (simulated seconds: the simulator stops itself after that many steps) or a child's death.
+
+When a child dies, the other gets ``SURVIVOR_GRACE_S`` to notice and say so before it is
+stopped: the FCU reports a lost simulator CRITICAL to the GCS and in its log, the simulator
+reports its stall and stops by itself once the FCU's port is closed. Then we exit non-zero
+with one sentence naming the child that died.
 """
 
 from __future__ import annotations
@@ -16,11 +21,13 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 START_TIMEOUT_S = 20.0  # a child that is not bound by then is broken (imports take ~1 s)
 STOP_TIMEOUT_S = 5.0  # SIGTERM grace before SIGKILL
+# FS_SIM_TIMEOUT (0.5 s) for the FCU, SIM_STALL_MS (1 s) for the simulator, plus load slack
+SURVIVOR_GRACE_S = 3.0
 _POLL_S = 0.05
 
 
@@ -63,8 +70,22 @@ class Child:
             if self.echo:
                 print(line.rstrip("\n"), file=sys.stderr, flush=True)
 
+    def killed_by(self) -> str | None:
+        """``killed by SIGKILL`` when a signal ended the child, else None."""
+        code = self.process.returncode
+        if code is None or code >= 0:
+            return None
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+
     def error_sentence(self) -> str:
-        """The child's last stderr line (its one sentence), or its exit code."""
+        """The signal that killed the child, else its last stderr line (its one sentence),
+        else its exit code."""
+        killed = self.killed_by()
+        if killed is not None:
+            return f"the {self.name} was {killed}"
         for line in reversed(self.errors):
             if line.strip():
                 return line.strip()
@@ -129,20 +150,40 @@ def sitl_children(
         wait_ready(fcu, START_TIMEOUT_S)
         yield sim, fcu
     finally:
-        for child in reversed(children):
-            stop_child(child)
+        stop_children(reversed(children))
+
+
+def stop_children(children: Iterable[Child]) -> None:
+    """SIGTERM every child at once, then wait for each: one that stops first must not see the
+    other fall silent (the simulator would report a dead FCU while the FCU closes its log)."""
+    children = list(children)
+    for child in children:
+        if child.process.poll() is None:
+            child.process.send_signal(signal.SIGTERM)
+    for child in children:
+        stop_child(child)
 
 
 def death_sentence(sim: Child, fcu: Child) -> str | None:
     """Why SITL stopped by itself: None while both children run (or the simulator finished
     its ``--duration`` with exit code 0), else one sentence."""
-    if sim.process.poll() is not None and sim.process.returncode != 0:
-        sim.drain()
-        return f"the simulator died: {sim.error_sentence()}"
-    if fcu.process.poll() is not None:
-        fcu.drain()
-        return f"the FCU died: {fcu.error_sentence()}"
+    for child, ended in (
+        (sim, sim.process.poll() is not None and sim.process.returncode != 0),
+        (fcu, fcu.process.poll() is not None),
+    ):
+        if ended:
+            child.drain()
+            return f"the {child.name} died: {child.killed_by() or child.error_sentence()}"
     return None
+
+
+def let_survivor_finish(sim: Child, fcu: Child, grace_s: float = SURVIVOR_GRACE_S) -> None:
+    """After a child's death, give the other ``grace_s`` to report it (or exit by itself)."""
+    deadline = time.monotonic() + grace_s
+    while time.monotonic() < deadline:
+        if sim.process.poll() is not None and fcu.process.poll() is not None:
+            return
+        time.sleep(_POLL_S)
 
 
 def run_sitl(sim_args: Sequence[str], fcu_args: Sequence[str], banner: str) -> int:
@@ -166,6 +207,7 @@ def run_sitl(sim_args: Sequence[str], fcu_args: Sequence[str], banner: str) -> i
             while not stop_requested:
                 death = death_sentence(sim, fcu)
                 if death is not None:
+                    let_survivor_finish(sim, fcu)
                     raise LaunchError(death)
                 if sim.process.poll() is not None:
                     return 0  # --duration reached: the simulator finished its steps

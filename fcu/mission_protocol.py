@@ -24,14 +24,20 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fcu.mission import DEFAULT_MAX_ITEMS, MissionItem, validate_mission
 
-# §2.6 "Timeouts / retries", MAVLink spec (recommended) row: plan-item timeout 250 ms, max 5
-# retries. We wait for an item 250 ms, re-request it up to 5 times, then cancel the upload.
+# §2.6 "Timeouts / retries", PX4 row: re-request a missing item every 250 ms (the spec's plan-item
+# timeout) until the 5 s protocol timeout passes without one, i.e. 20 re-requests, then cancel.
+# The spec's 5 retries (1.5 s) gave up before a client re-sending every 1.5 s had a single try,
+# and on a lossy link (30 % each way: a request and its item both get through with 0.49) 6
+# failed round trips in a row, 0.51^6 = 1.8 % per item, cancelled most 100-item uploads.
+# 0.51^21 = 7e-7 per item.
 ITEM_TIMEOUT_S = 0.25
-MAX_RETRIES = 5
-# §2.6, same row: the default timeout is 1500 ms. During a download the *client* re-sends its
-# requests that often, up to MAX_RETRIES times; once it would have given up, so do we.
+PROTOCOL_TIMEOUT_S = 5.0
+MAX_RETRIES = round(PROTOCOL_TIMEOUT_S / ITEM_TIMEOUT_S)  # 20
+# §2.6, spec row: the default timeout is 1500 ms with 5 retries. During a download the *client*
+# re-sends its requests; once a client of that timing would have given up (9 s), so do we.
 DEFAULT_TIMEOUT_S = 1.5
-DOWNLOAD_IDLE_TIMEOUT_S = DEFAULT_TIMEOUT_S * (MAX_RETRIES + 1)
+CLIENT_RETRIES = 5
+DOWNLOAD_IDLE_TIMEOUT_S = DEFAULT_TIMEOUT_S * (CLIENT_RETRIES + 1)
 
 _MISSION = mavlink2.MAV_MISSION_TYPE_MISSION
 

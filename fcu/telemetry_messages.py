@@ -75,7 +75,9 @@ class TelemetrySnapshot:
     ``nav_ok``, ``imu_ok`` and ``sim_link_ok`` say whether navigation, the inertial sensor
     stream and the lockstep link to the simulator are currently healthy; ``arming_checks_ok``
     collects every other pre-arm condition the FCU checks. ``stalls`` counts lockstep stalls
-    since boot.
+    since boot. ``comm_errors`` counts the frames the ground links refused since boot (failed
+    to parse: bad CRC, truncated, garbage; or refused by policy: signing) and ``comm_received``
+    the messages they accepted.
     """
 
     time_usec: int
@@ -93,6 +95,8 @@ class TelemetrySnapshot:
     sim_link_ok: bool
     arming_checks_ok: bool
     stalls: int
+    comm_errors: int = 0
+    comm_received: int = 0
 
     def __post_init__(self) -> None:
         if isinstance(self.time_usec, bool) or not isinstance(self.time_usec, int):
@@ -101,6 +105,11 @@ class TelemetrySnapshot:
             raise ValueError(f"time_usec must be >= 0, got {self.time_usec}")
         if self.stalls < 0:
             raise ValueError(f"stalls must be >= 0, got {self.stalls}")
+        if self.comm_errors < 0 or self.comm_received < 0:
+            raise ValueError(
+                f"comm counts must be >= 0, got {self.comm_errors} errors,"
+                f" {self.comm_received} received"
+            )
 
     @property
     def time_boot_ms(self) -> int:
@@ -383,9 +392,17 @@ def sys_status_bits(s: TelemetrySnapshot) -> tuple[int, int, int]:
     return SENSORS_PRESENT, enabled, health
 
 
+def comm_drop_rate_cpct(errors: int, received: int) -> int:
+    """``drop_rate_comm`` in c% (0..10000): refused frames over all frames received since
+    boot, as ArduPilot computes it from its links' receive status (PX4 leaves it 0)."""
+    total = errors + received
+    return 0 if total == 0 else min(10_000, round(10_000 * errors / total))
+
+
 def build_sys_status(s: TelemetrySnapshot) -> OutgoingMessage:
     """SYS_STATUS (1): sensor bitmaps, no battery, lockstep stalls in ``errors_count1``
-    (uint16, saturated)."""
+    (uint16, saturated), the ground links' refused frames in ``errors_comm`` (uint16,
+    saturated) and their share in ``drop_rate_comm`` (c%)."""
     present, enabled, health = sys_status_bits(s)
     return OutgoingMessage(
         "SYS_STATUS",
@@ -397,8 +414,8 @@ def build_sys_status(s: TelemetrySnapshot) -> OutgoingMessage:
             "voltage_battery": BATTERY_VOLTAGE_UNKNOWN_MV,
             "current_battery": BATTERY_CURRENT_UNKNOWN_CA,
             "battery_remaining": BATTERY_REMAINING_UNKNOWN_PCT,
-            "drop_rate_comm": 0,
-            "errors_comm": 0,
+            "drop_rate_comm": comm_drop_rate_cpct(s.comm_errors, s.comm_received),
+            "errors_comm": min(s.comm_errors, _UINT16_MAX),
             "errors_count1": min(s.stalls, _UINT16_MAX),
             "errors_count2": 0,
             "errors_count3": 0,

@@ -4,7 +4,8 @@ vehicle) over MAVLink 2.
 Every command connects (``--connect``, default ``udpin:127.0.0.1:14550`` where SITL's GCS link
 sends), waits for the vehicle's heartbeat, does one thing and exits 0, or prints one sentence
 and exits non-zero: 1 when the vehicle refused or did not answer, 2 for bad input (an invalid
-mission or parameter file is refused before anything is sent).
+mission or parameter file is refused before anything is sent). ``--signing-key FILE`` signs
+every frame (MAVLink 2 signing) and ignores frames from the vehicle not signed with that key.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from gcs.param_client import apply_params, get_param, list_params, set_param, to
 from gcs.params_file import ParamsFileError, load_params_file, save_params_file
 from gcs.recording import GcsRecording
 from sim_bridge.arg_types import finite_float, positive_float, system_id
+from sim_bridge.signing import SigningKeyError, load_key_file
 
 EXIT_VEHICLE = 1
 EXIT_BAD_INPUT = 2
@@ -49,6 +51,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--sysid", type=system_id, default=None, help="vehicle system id")
     parser.add_argument(
         "--timeout", type=positive_float, default=10.0, help="seconds to wait for the vehicle"
+    )
+    parser.add_argument(
+        "--signing-key",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="MAVLink 2 signing key file (32 raw bytes or 64 hex digits)",
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -261,17 +270,19 @@ def run(args: argparse.Namespace) -> int:
         commands.mode_by_name(args.name)  # refuse a typo before connecting
     if args.command == "fly":
         _checked_mission(args.mission)
-    with GcsLink(args.connect, target_system=args.sysid) as link:
+    key = None
+    if args.signing_key is not None:
+        key = load_key_file(
+            args.signing_key, warn=lambda text: print(f"mars-gcs: {text}", file=sys.stderr)
+        )
+    with GcsLink(args.connect, target_system=args.sysid, signing_key=key) as link:
         link.wait_vehicle(args.timeout)
         if args.command == "mission":
             return _mission(link, args)
         if args.command == "gusts":
             link.wait_component(SIM_COMPONENT_ID, args.timeout)
             result = upload_gust_profile(link, args.file)
-            _say(
-                f"gusts: {result.status_text or result.remote_path + ' uploaded'}"
-                f" ({result.size_b} bytes, {result.retries} retries)"
-            )
+            _say(f"gusts: {result.summary()}")
             return 0
         if args.command == "params":
             return _params(link, args)
@@ -286,7 +297,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return run(args)
-    except (MissionFileError, ParamsFileError, commands.UnknownModeError) as exc:
+    except (MissionFileError, ParamsFileError, SigningKeyError, commands.UnknownModeError) as exc:
         print(f"mars-gcs: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except GcsError as exc:

@@ -158,8 +158,8 @@ def fly_mission(
     if gusts is not None:
         link.wait_component(SIM_COMPONENT_ID)
         result = upload_gust_profile(link, gusts)
-        gust_status = result.status_text or f"{result.remote_path} uploaded"
-        say(f"gusts: {gust_status} ({result.size_b} bytes, {result.retries} retries)")
+        gust_status = result.summary()
+        say(f"gusts: {gust_status}")
     total = len(flown_items(mission))
     upload_mission(link, mission.items, progress=_progress(say, "mission upload"))
     say(f"mission uploaded: {len(mission.items)} items")

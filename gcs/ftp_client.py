@@ -36,7 +36,10 @@ from sim_bridge.ftp_server import MAX_DATA_LEN, MAX_FILE_BYTES, FtpPayload, NakC
 from sim_bridge.gust_profile import GustProfileError, parse_gust_profile_json
 
 REPLY_TIMEOUT_S = 0.5  # MAVSDK's FTP timeout (its system timeout, §4.3), wall clock
-MAX_RETRIES = 10  # MAVSDK's FTP retries (§0 item 5): 11 sends, 5.5 s before giving up
+# MAVSDK makes 10 FTP retries (§0 item 5); a request and its reply both get through a link
+# losing 30 % each way with 0.7^2 = 0.49, so 11 sends all fail with 0.51^11 = 6e-4 per request.
+# 18 sends fail with 0.51^18 = 5.5e-6, and a dead link is declared after 9 s.
+MAX_RETRIES = 17
 GUST_FOLDER = "/gust"  # how the simulator's FtpServer names its served folder
 MAX_PROFILE_BYTES = MAX_FILE_BYTES  # the simulator stores no larger file (profiles are < 1 kB)
 APPLIED_WAIT_S = 2.0  # "applied" is sent from the simulator's loop around the close
@@ -83,7 +86,8 @@ class DirEntry:
 @dataclass(frozen=True, slots=True)
 class UploadResult:
     """A completed upload. ``status_text`` is the simulator's confirmation ("gust profile NAME
-    applied"), None for a file it only stores (not ``.json``) or when none arrived in time."""
+    applied"), None for a file it only stores (not ``.json``) or when none arrived in time
+    (a STATUSTEXT is sent once: a lossy link may lose it)."""
 
     remote_path: str
     size_b: int
@@ -94,7 +98,16 @@ class UploadResult:
 
     @property
     def applied(self) -> bool:
-        return self.status_text is not None
+        """The simulator applied the profile: it ACKs the close of a ``.json`` file only once it
+        has validated and applied it (an invalid one gets NAK Fail and no result), so this
+        holds even when the confirming STATUSTEXT was lost."""
+        return self.remote_path.lower().endswith(".json")
+
+    def summary(self) -> str:
+        """One line for the operator."""
+        name = PurePosixPath(self.remote_path).name
+        what = f"gust profile {name} applied" if self.applied else f"{self.remote_path} stored"
+        return f"{what} ({self.size_b} bytes, {self.retries} retries)"
 
 
 # ---- pure helpers ----------------------------------------------------------------------------

@@ -9,7 +9,9 @@ PX4-style SITL sends its GCS link) plus what every client of it needs:
 * it keeps the latest message of each kind from the autopilot, every STATUSTEXT (chunks
   joined, §2.9) and every MISSION_ITEM_REACHED, in a :class:`VehicleView`;
 * :meth:`GcsLink.wait` returns the first matching message or raises :class:`GcsTimeoutError`,
-  a sentence saying what did not arrive and the last such message seen.
+  a sentence saying what did not arrive and the last such message seen;
+* with a signing key it signs what it sends and ignores (counts) frames from the vehicle that
+  are not signed with it (MAVLink 2 signing, mavlink-protocol.md §4.4; sim_bridge/signing.py).
 
 The protocol clients (commands, missions, parameters, FTP) build on :meth:`send` and
 :meth:`wait`; none of them opens a socket of its own.
@@ -26,6 +28,8 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
+
+from sim_bridge.signing import KEY_LEN_B, LinkSigning, SigningCounters
 
 DEFAULT_URL = "udpin:127.0.0.1:14550"
 GCS_SYSTEM_ID = 255
@@ -84,6 +88,7 @@ class GcsLink:
         target_system: int | None = None,
         source_system: int = GCS_SYSTEM_ID,
         source_component: int = GCS_COMPONENT_ID,
+        signing_key: bytes | None = None,
     ) -> None:
         try:
             self.conn = mavutil.mavlink_connection(
@@ -104,6 +109,9 @@ class GcsLink:
         self._next_heartbeat_s = 0.0
         self._last_seen: dict[str, Message] = {}
         self._components_heard: dict[int, Message] = {}
+        self.signing = LinkSigning(self.conn.mav, SigningCounters(), link_id=0)
+        if signing_key is not None:
+            self.use_signing_key(signing_key)
 
     @property
     def mav(self) -> mavlink2.MAVLink:
@@ -112,6 +120,27 @@ class GcsLink:
 
     def close(self) -> None:
         self.conn.close()
+
+    # ---- signing ------------------------------------------------------------------------
+
+    def use_signing_key(self, key: bytes | None) -> None:
+        """Sign with ``key`` and accept only frames signed with it (RADIO_STATUS excepted);
+        None: neither sign nor check."""
+        self.signing.install(key)
+
+    def send_setup_signing(self, key: bytes | None) -> None:
+        """Give the vehicle ``key`` with SETUP_SIGNING (None: remove its key), then use it here.
+
+        Send it over a link the vehicle trusts (signed with its current key, or any link while
+        it has none); there is no ACK: the vehicle answers with a STATUSTEXT.
+        """
+        system, component = self.target
+        if key is None:
+            secret, timestamp = bytes(KEY_LEN_B), 0
+        else:
+            secret, timestamp = key, self.signing.state.timestamp
+        self.mav.setup_signing_send(system, component, secret, timestamp)
+        self.use_signing_key(key)
 
     def __enter__(self) -> GcsLink:
         return self

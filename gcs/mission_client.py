@@ -1,10 +1,12 @@
 """Mission protocol client (mavlink-protocol.md §2.6): upload, download and clear a mission.
 
 Each operation is a few request/reply steps over a :class:`gcs.link.GcsLink`. Every step sends
-one message and waits ``timeout_s`` for its answer, re-sending the same message up to
-``retries`` times (§0: the spec's 1500 ms default and MAVSDK's 5 retries), as the spec asks of
-"each side that expects a response". The vehicle drives an upload: it requests items by seq, in
-any order and as often as it likes, and the client answers each request with that item.
+one message and waits for its answer, re-sending the same message up to ``retries`` times (17:
+see below), as the spec asks of "each side that expects a response". The opening step
+(MISSION_COUNT, MISSION_REQUEST_LIST, MISSION_CLEAR_ALL) waits ``timeout_s`` (MAVSDK's 0.5 s),
+each step of the item loop the spec's plan-item timeout of 250 ms (or ``timeout_s`` if
+shorter). The vehicle drives an upload: it requests items by seq, in any order and
+as often as it likes, and the client answers each request with that item.
 
 Only replies from component 1 of the target system, addressed to this ground station (or
 broadcast) and of ``mission_type`` MISSION count; everything else the FCU streams meanwhile
@@ -25,11 +27,18 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fcu.mission import MissionItem
 from gcs.link import GcsError, GcsLink, GcsTimeoutError, Message
 
-# §2.6 "Timeouts / retries": the spec's default timeout is 1500 ms with at most 5 retries
-# (MAVSDK: 0.5 s, 5 retries). The FCU re-requests a lost item itself every 250 ms, so the
-# client's own re-send is the slow backstop and the spec's default is short enough.
-DEFAULT_TIMEOUT_S = 1.5
-MAX_RETRIES = 5
+# §2.6 "Timeouts / retries": the spec's default is 1500 ms with 5 retries, MAVSDK's 0.5 s with
+# 5 retries. A download is driven by the client alone, so each lost request or item costs one
+# timeout: 1.5 s made a 100-item download at 30 % loss each way take ~150 s. And a step fails
+# when every send of it fails; a request and its answer both get through with 0.7^2 = 0.49,
+# so 6 sends all fail with 0.51^6 = 1.8 % per step (83 % of 100-item downloads). MAVSDK's
+# 0.5 s with 17 retries keeps the spec's 9 s before a dead link is declared (6 x 1.5 s =
+# 18 x 0.5 s) but makes 18 tries: 0.51^18 = 5.5e-6 per step at that loss. Within the item
+# loop the spec's plan-item timeout (250 ms, the FCU's re-request period too) halves what
+# each loss costs; 18 x 0.25 s = 4.5 s without an item is a dead link there.
+DEFAULT_TIMEOUT_S = 0.5
+ITEM_TIMEOUT_S = 0.25
+MAX_RETRIES = 17
 # Our FCU sends its STATUSTEXT reason in the same loop pass as a refusing MISSION_ACK, just
 # after it; a quarter of a second covers that on a loaded machine without delaying the error.
 REASON_GRACE_S = 0.25
@@ -63,7 +72,8 @@ def upload_mission(
     """Upload ``items`` (seq 0..n-1) as the vehicle's mission; return once it accepted them.
 
     ``progress(done, n)``: ``done`` items confirmed by the vehicle (it asked for the next one),
-    ``(n, n)`` on its final MISSION_ACK(ACCEPTED). ``timeout_s`` is the wait for each reply.
+    ``(n, n)`` on its final MISSION_ACK(ACCEPTED). ``timeout_s`` is the wait for the reply to
+    MISSION_COUNT; the replies to items are waited for ``min(timeout_s, ITEM_TIMEOUT_S)``.
     """
     items = tuple(items)
     n = len(items)
@@ -82,13 +92,16 @@ def upload_mission(
 
         send = partial(link.mav.mission_count_send, system, component, n, _MISSION)
         what = f"a MISSION_REQUEST for item 0 after MISSION_COUNT({n})"
+        wait_s = timeout_s
         while True:
             reply = ex.ask(
                 send,
                 (*_REQUESTS, "MISSION_ACK") if sent_last else _REQUESTS,
                 what,
                 cancel_on_timeout=True,
+                timeout_s=wait_s,
             )
+            wait_s = min(timeout_s, ITEM_TIMEOUT_S)
             if reply.get_type() == "MISSION_ACK":
                 _report(progress, n, n)
                 return
@@ -139,6 +152,7 @@ def download_mission(
                 f"MISSION_ITEM_INT {seq}",
                 accept=lambda m, seq=seq: m.seq == seq,
                 cancel_on_timeout=True,
+                timeout_s=min(timeout_s, ITEM_TIMEOUT_S),
             )
             items.append(MissionItem.from_fields(**reply.to_dict()))
             _report(progress, seq + 1, count)
@@ -192,14 +206,17 @@ class _Exchange:
         *,
         accept: Callable[[Message], bool] = lambda m: True,
         cancel_on_timeout: bool = False,
+        timeout_s: float | None = None,
     ) -> Message:
         """``send()`` until a reply of ``kinds`` passes ``accept``; a refusing ACK raises.
 
-        ``what`` names the awaited reply in the GcsTimeoutError after the last retry.
+        ``what`` names the awaited reply in the GcsTimeoutError after the last retry; each send
+        waits ``timeout_s`` (the exchange's own by default).
         """
+        wait_s = self.timeout_s if timeout_s is None else timeout_s
         for _attempt in range(self.retries + 1):
             send()
-            deadline = time.monotonic() + self.timeout_s
+            deadline = time.monotonic() + wait_s
             while (remaining := deadline - time.monotonic()) > 0:
                 msg = self.link.receive(remaining)
                 if msg is None or not self._is_reply(msg):
@@ -213,7 +230,7 @@ class _Exchange:
             self.cancel(mavlink2.MAV_MISSION_OPERATION_CANCELLED)
         raise GcsTimeoutError(
             f"while {self.doing}, {what} did not arrive; the message asking for it was sent "
-            f"{self.retries + 1} times, {self.timeout_s:g} s apart "
+            f"{self.retries + 1} times, {wait_s:g} s apart "
             f"({self.retries} {'retry' if self.retries == 1 else 'retries'})"
         )
 

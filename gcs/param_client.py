@@ -4,7 +4,8 @@
   ``param_count`` have arrived or 2 s pass without a new one (MAVSDK: 4 x 0.5 s), then asks
   for each missing index with PARAM_REQUEST_READ.
 * :func:`get_param` / :func:`set_param` send one request and wait 0.5 s for the PARAM_VALUE,
-  resending up to 5 times (MAVSDK's timing). A set whose echo carries another value than the
+  resending up to 17 times (MAVSDK's timeout; its 5 retries fail 1.8 % of requests at 30 %
+  loss each way, see :data:`PARAM_RETRIES`). A set whose echo carries another value than the
   one asked for raises :class:`ParamError` saying what the vehicle kept and quoting its
   STATUSTEXT refusal when one arrived.
 * Non-float values travel bytewise in the float field (the FCU advertises
@@ -43,7 +44,10 @@ from sim_bridge.param_service import param_name
 from sim_bridge.params import PARAM_NAME_MAX_CHARS
 
 PARAM_TIMEOUT_S = 0.5  # MAVSDK mavlink_parameter_client: per get/set attempt
-PARAM_RETRIES = 5  # MAVSDK: resends after the first attempt
+# Resends after the first attempt. MAVSDK makes 5, but a request and its PARAM_VALUE both get
+# through a link losing 30 % each way with 0.7^2 = 0.49, so 6 sends all fail with 0.51^6 =
+# 1.8 %; 18 sends fail with 0.51^18 = 5.5e-6, and a dead link is declared after 9 s.
+PARAM_RETRIES = 17
 LIST_SILENCE_S = 4 * PARAM_TIMEOUT_S  # MAVSDK: get-all is complete after 2 s without news
 REFUSAL_WAIT_S = 0.5  # the FCU sends its STATUSTEXT right after the echo; loopback needs ~ms
 VEHICLE_COMPONENTS = (AUTOPILOT_COMPONENT_ID, SIM_COMPONENT_ID)
@@ -172,7 +176,8 @@ def _request(
     component: int,
     name: str | None,
 ) -> tuple[Message | None, int, str | None]:
-    """Send and wait 0.5 s, up to 1 + 5 times: (the answer or None, sends made, refusal).
+    """Send and wait 0.5 s, up to 1 + PARAM_RETRIES times: (the answer or None, sends made,
+    refusal).
 
     A STATUSTEXT naming ``name`` while no answer comes is the vehicle's refusal (an unknown
     name gets no PARAM_VALUE, §2.7): resending would only repeat it, so the loop stops.
@@ -209,7 +214,7 @@ def _check_name(name: str) -> bytes:
 
 
 def get_param(link: GcsLink, name: str, component: int = AUTOPILOT_COMPONENT_ID) -> ParamValue:
-    """Read one parameter by name (PARAM_REQUEST_READ, 0.5 s timeout, 5 retries)."""
+    """Read one parameter by name (PARAM_REQUEST_READ, 0.5 s timeout, 17 retries)."""
     raw = _check_name(name)
     system_id = link.target[0]
     msg, sends, said = _request(
@@ -247,7 +252,7 @@ def set_param(
 
     Without ``param_type`` the parameter is read first to learn its type (MAVSDK does so for
     autopilots other than PX4). The PARAM_SET is resent when no echo comes within 0.5 s, up to
-    5 times; an echo with another value raises :class:`ParamError`.
+    17 times; an echo with another value raises :class:`ParamError`.
     """
     raw = _check_name(name)
     if param_type is None:

@@ -2,7 +2,8 @@
 
 ``python -m sim_bridge`` (started by ``mars-sitl run``) binds UDP 127.0.0.1:4560+i, prints
 ``ready`` when the FCU can connect, runs the lockstep loop until SIGINT/SIGTERM, and prints its
-counters on exit. Bad input or a taken port: one sentence on stderr, exit code 2.
+counters on exit. Bad input or a taken port: one sentence on stderr, exit code 2. An FCU that
+died or hung mid-run (its stalls are reported on stderr): one sentence on stderr, exit code 3.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from sim_bridge.stop_signal import stop_on_signals
 from sim_bridge.vehicle import VehicleParams
 
 EXIT_BAD_INPUT = 2
+EXIT_FCU_LOST = 3
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -128,6 +130,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         except OSError as exc:
             print(f"sim_bridge: cannot write {args.truth_csv}: {exc.strerror}", file=sys.stderr)
             return EXIT_BAD_INPUT
+    if server.fcu_lost is not None:
+        print(f"sim_bridge: stopped: {server.fcu_lost}", file=sys.stderr, flush=True)
+        return EXIT_FCU_LOST
     return 0
 
 

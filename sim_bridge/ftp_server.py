@@ -162,8 +162,12 @@ REPLAY_WINDOW_S = 2.0  # a late copy is a retry in flight: clients resend after 
 class FtpServer:
     """Answers MAVLink FTP requests for the files under ``root``.
 
-    ``max_sessions`` sessions with ids 0..max_sessions-1; files written through FTP are limited
-    to ``max_file_bytes``.
+    At most ``max_sessions`` sessions are open at once; files written through FTP are limited
+    to ``max_file_bytes``. An opening request (CreateFile, OpenFileRO) gets the session id it
+    carries when that id is free, else the lowest free id (0-255). Clients that send 0 and use
+    the id of the ACK (pymavlink, MAVSDK, gcs.ftp_client) get 0, 1, 2 ... as from PX4; MAVProxy
+    1.8.7x picks a random id per transfer and routes replies by it, as ArduPilot's server
+    adopts the requested id (it dropped our CreateFile ACK for session 0 when we ignored it).
     """
 
     def __init__(
@@ -176,7 +180,8 @@ class FtpServer:
     ) -> None:
         self._root = Path(root).resolve(strict=True)
         self._on_written = on_written
-        self._sessions: list[_Session | None] = [None] * max_sessions
+        self._sessions: dict[int, _Session] = {}
+        self._max_sessions = max_sessions
         self._max_file_bytes = max_file_bytes
         # The last few requests of each requester and our replies. A client re-sends a request
         # it got no reply to with the same sequence number (§4.1); over a routed UDP link the
@@ -269,7 +274,7 @@ class FtpServer:
             return self._ack(req)
         if op == Opcode.TERMINATE_SESSION:
             session = self._session(req)
-            self._sessions[req.session] = None
+            del self._sessions[req.session]
             refusal = self._close(session)
             if refusal is not None:
                 raise _NakError(NakCode.FAIL)
@@ -277,10 +282,8 @@ class FtpServer:
         if op == Opcode.RESET_SESSIONS:
             # a client that resets has abandoned its transfers: unclosed uploads are dropped,
             # not applied (pymavlink's MAVFTP resets when it starts)
-            self._discarded += sum(
-                1 for session in self._sessions if session is not None and session.writable
-            )
-            self._sessions = [None] * len(self._sessions)
+            self._discarded += sum(1 for session in self._sessions.values() if session.writable)
+            self._sessions = {}
             return self._ack(req)
         if op == Opcode.LIST_DIRECTORY:
             return self._list(req)
@@ -289,7 +292,7 @@ class FtpServer:
             if not path.is_file():
                 raise _NakError(NakCode.FILE_NOT_FOUND)
             content = bytearray(path.read_bytes())
-            session_id = self._open(_Session(path, writable=False, content=content))
+            session_id = self._open(req, _Session(path, writable=False, content=content))
             return self._ack(req, struct.pack("<I", len(content)), session=session_id)
         if op in (Opcode.READ_FILE, Opcode.BURST_READ_FILE):
             # A burst is answered with one packet marked burst_complete; the client asks for
@@ -309,10 +312,9 @@ class FtpServer:
                 raise _NakError(NakCode.FILE_NOT_FOUND)
             if path.is_dir():
                 raise _NakError(NakCode.FAIL)
-            session_id = self._free_slot()
             # the bytes are staged in memory and reach the disk only when the session closes
             # and the file is accepted: a refused upload leaves the folder as it was
-            self._sessions[session_id] = _Session(path, writable=True)
+            session_id = self._open(req, _Session(path, writable=True))
             return self._ack(req, session=session_id)
         if op == Opcode.WRITE_FILE:
             return self._write(req)
@@ -411,20 +413,18 @@ class FtpServer:
         return _NakError(NakCode.FILE_PROTECTED)
 
     def _session(self, req: FtpPayload) -> _Session:
-        if req.session >= len(self._sessions) or self._sessions[req.session] is None:
+        session = self._sessions.get(req.session)
+        if session is None:
             raise _NakError(NakCode.INVALID_SESSION)
-        session = self._sessions[req.session]
-        assert session is not None
         return session
 
-    def _free_slot(self) -> int:
-        for index, slot in enumerate(self._sessions):
-            if slot is None:
-                return index
-        raise _NakError(NakCode.NO_SESSIONS_AVAILABLE)
-
-    def _open(self, session: _Session) -> int:
-        index = self._free_slot()
+    def _open(self, req: FtpPayload, session: _Session) -> int:
+        """The id of the newly opened ``session``: the requested one if free (see the class)."""
+        if len(self._sessions) >= self._max_sessions:
+            raise _NakError(NakCode.NO_SESSIONS_AVAILABLE)
+        index = req.session
+        if index in self._sessions:
+            index = min(set(range(256)) - self._sessions.keys())
         self._sessions[index] = session
         return index
 

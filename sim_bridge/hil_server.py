@@ -9,7 +9,11 @@ waits for the ``HIL_ACTUATOR_CONTROLS`` of that same ``time_usec``. Only then do
 An answer that does not come within ``SIM_STALL_MS`` of wall time is a *stall*: counted,
 reported to the FCU by ``STATUSTEXT``, and the step's sensor data is sent again; simulated time
 does not advance and no command is invented (ARCHITECTURE.md "Time"). The sensor frame of a
-re-sent step carries the same ``time_usec``, which is how the FCU counts stalls too.
+re-sent step carries the same ``time_usec``, which is how the FCU counts stalls too. Each
+stall is also one line on stderr. An FCU that is gone ends the run instead of stalling for
+ever: once a stall has been reported, the simulator stops (:attr:`HilServer.fcu_lost` says why)
+if the FCU's port is closed (the ICMP port-unreachable of the re-sent step: the process died)
+or if no answer came for ``FCU_LOST_S`` of wall time (a hung FCU).
 
 The simulator is component 25 of the vehicle's system: it heartbeats at 1 Hz (wall clock) and
 serves its own parameter table (``SIM_*``), reached by a GCS through the FCU's routing. Setting
@@ -50,6 +54,8 @@ from sim_bridge.truth_record import TRUTH_ARRAY_ID, TRUTH_ARRAY_NAME, TruthSampl
 SIM_COMPONENT_ID = 25  # ARCHITECTURE.md: the simulator is component 25 behind the HIL link
 HEARTBEAT_PERIOD_S = 1.0
 _POLL_S = 0.2  # longest select() while idle, so a stop request is seen within this time
+FCU_LOST_S = 10.0  # wall time without an answer after which a silent FCU is given up
+REJECTION_REPORT_PERIOD_S = 5.0  # rejected-input counts: at the first, then at most this often
 
 
 @dataclass(slots=True)
@@ -61,6 +67,26 @@ class SimCounters:
     stale_answers: int = 0  # HIL_ACTUATOR_CONTROLS for a step that is not the current one
     late_steps: int = 0  # paced runs: steps that started after their wall-clock time
     handler_errors: int = 0  # messages whose handling raised: reported, the loop goes on
+
+
+@dataclass(frozen=True, slots=True)
+class RejectionCounts:
+    """Input the simulator refused since start: what its STATUSTEXT summary reports."""
+
+    foreign: int = 0  # datagrams on the HIL port from someone other than the FCU
+    bad_frames: int = 0  # frames from the FCU that failed to parse
+    ftp_naks: int = 0  # FTP requests answered NAK (all reasons)
+    ftp_malformed: int = 0  # FTP payloads that could not be decoded (size > 239, short)
+    ftp_refused_paths: int = 0  # FTP paths outside the gust folder, with NUL, not UTF-8
+
+    def texts(self) -> tuple[str, str]:
+        """Two sentences of at most 50 characters each (one STATUSTEXT each) for counts
+        below a million."""
+        return (
+            f"sim rejected: {self.foreign} foreign, {self.bad_frames} bad",
+            f"sim FTP: {self.ftp_naks} NAK {self.ftp_malformed} malformed"
+            f" {self.ftp_refused_paths} paths",
+        )
 
 
 class HilServer:
@@ -91,6 +117,9 @@ class HilServer:
         self.truth_rows: list[tuple[float, ...]] | None = None  # set to a list to record
         self.send_truth = False  # add SIM_TRUTH to every step's datagram (the run is logged)
         self.ftp: FtpServer | None = None  # the gust folder, when the process serves one
+        self.fcu_lost: str | None = None  # why the loop stopped because the FCU was gone
+        self._reported_rejections = RejectionCounts()
+        self._next_rejection_report_s = 0.0
 
     def _record(self) -> None:
         """One ground-truth row per integrated step: step, time, flight time, 12 states."""
@@ -158,6 +187,32 @@ class HilServer:
                 3,
             )
         )
+        self._report_rejections(now_s)
+
+    def rejections(self) -> RejectionCounts:
+        link = self.link.counters
+        ftp = self.ftp.counters() if self.ftp is not None else None
+        return RejectionCounts(
+            foreign=link.rx_foreign,
+            bad_frames=link.rx_bad,
+            ftp_naks=ftp.naks if ftp else 0,
+            ftp_malformed=ftp.malformed_requests if ftp else 0,
+            ftp_refused_paths=ftp.refused_paths if ftp else 0,
+        )
+
+    def _report_rejections(self, now_s: float) -> None:
+        """STATUSTEXT the rejected-input counts when they grew: at once for the first, then
+        at most every REJECTION_REPORT_PERIOD_S (the FCU forwards them to the ground and logs
+        them), so an attack on the HIL port or the FTP service is never silent."""
+        if now_s < self._next_rejection_report_s:
+            return
+        counts = self.rejections()
+        if counts == self._reported_rejections:
+            return
+        self._reported_rejections = counts
+        self._next_rejection_report_s = now_s + REJECTION_REPORT_PERIOD_S
+        for text in counts.texts():
+            self.status(mavlink2.MAV_SEVERITY_WARNING, text)
 
     def status(self, severity: int, text: str) -> None:
         for msg in self._status_texts.messages(severity, text):
@@ -250,6 +305,9 @@ class HilServer:
                     if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1:
                         # lockstep is point to point: only this autopilot drives the plant
                         self.link.lock_to(sender)
+                        # connected, the socket reports the FCU's closed port (ECONNREFUSED
+                        # from ICMP port-unreachable) as a receive error: the FCU has died
+                        self.link.sock.connect(sender)
                         return True
         return False
 
@@ -281,6 +339,9 @@ class HilServer:
         timeout_s = self._stall_timeout_s()
         now = time.perf_counter()
         deadline = now + timeout_s
+        first_sent_s = now
+        errors_before = self.link.counters.tx_errors
+        stalled = False
         while not stop():
             self._heartbeat_if_due(now)
             wait = max(0.0, min(deadline, self._next_heartbeat_s) - now)
@@ -298,12 +359,24 @@ class HilServer:
                 if answer is not None:
                     return answer
             now = time.perf_counter()
+            if stalled and self.link.counters.tx_errors > errors_before:
+                self.fcu_lost = (
+                    f"the FCU is gone (its port is closed), no answer for"
+                    f" {now - first_sent_s:.1f} s at t={expected_usec * 1e-6:.3f} s"
+                )
+                return None
             if now >= deadline:
                 self.counters.stalls += 1
-                self.status(
-                    mavlink2.MAV_SEVERITY_WARNING,
-                    f"sim stall {self.counters.stalls}: no answer, t={expected_usec * 1e-6:.3f}",
-                )
+                stalled = True
+                text = f"sim stall {self.counters.stalls}: no answer, t={expected_usec * 1e-6:.3f}"
+                self.status(mavlink2.MAV_SEVERITY_WARNING, text)
+                print(f"sim_bridge: {text}", file=sys.stderr, flush=True)
+                if now - first_sent_s >= FCU_LOST_S:
+                    self.fcu_lost = (
+                        f"the FCU stopped answering, no answer for {now - first_sent_s:.1f} s"
+                        f" at t={expected_usec * 1e-6:.3f} s"
+                    )
+                    return None
                 self.link.send_bytes(frame)
                 deadline = now + timeout_s
         return None

@@ -4,6 +4,9 @@ A :class:`UdpLink` is one UDP socket bound on loopback (or an address the user g
 own MAVLink 2 codec. It sends to a configured remote and also answers every peer that has sent
 to it, as PX4's SITL links do (mavlink-protocol.md §1.2). Received bytes that do not parse
 are counted, never raised: a malformed frame costs one counter increment, not the process.
+Once :meth:`UdpLink.set_signing_key` gave it a key, a link signs everything it sends (frames
+packed elsewhere and forwarded unsigned are signed on the way out) and drops, counted, every
+frame that is not correctly signed (sim_bridge/signing.py, mavlink-protocol.md §4.4).
 
 :class:`Router` implements MAVLink routing for a component with several links: it remembers
 on which link each (system, component) was seen and tells the caller where a targeted message
@@ -15,14 +18,17 @@ from __future__ import annotations
 import errno
 import socket
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink2
+
+from sim_bridge.signing import LinkSigning, SigningCounters
 
 LOOPBACK = "127.0.0.1"
 Address = tuple[str, int]
 _MAX_DATAGRAM = 65535
 _MAX_PEERS = 16  # a vehicle has a handful of ground stations; more is a scan or a bug
+_SIGNATURE_REJECTED = "Invalid signature"  # pymavlink's BAD_DATA reason for a refused frame
 
 
 class PortInUseError(OSError):
@@ -35,11 +41,18 @@ class LinkCounters:
 
     rx_datagrams: int = 0
     rx_messages: int = 0
-    rx_bad: int = 0  # frames that failed to parse (bad CRC, truncated, garbage)
+    rx_bad: int = 0  # frames that failed to parse (bad CRC, truncated, unknown id, garbage)
     tx_messages: int = 0
     tx_errors: int = 0  # sends the OS refused (peer gone, buffer full)
     peers_refused: int = 0  # senders beyond _MAX_PEERS, not answered
     rx_foreign: int = 0  # datagrams from other senders on a link locked to one peer
+    signing: SigningCounters = field(default_factory=SigningCounters)  # by reason
+
+    @property
+    def rejected(self) -> int:
+        """Frames refused on this link: unparsable ones and those signing refused (the
+        SYS_STATUS ``errors_comm`` of the ground links)."""
+        return self.rx_bad + self.signing.rejected
 
 
 def bind_udp(host: str, port: int, what: str) -> socket.socket:
@@ -67,6 +80,7 @@ class UdpLink:
         remote: Address | None,
         source_system: int,
         source_component: int,
+        link_id: int = 0,
     ) -> None:
         self.name = name
         self.sock = sock
@@ -79,6 +93,11 @@ class UdpLink:
         self.mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self.mav.robust_parsing = True
         self.counters = LinkCounters()
+        self.signing = LinkSigning(self.mav, self.counters.signing, link_id=link_id)
+
+    def set_signing_key(self, key: bytes | None, initial_timestamp: int = 0) -> None:
+        """Sign with ``key`` and accept only frames signed with it; None: no signing."""
+        self.signing.install(key, initial_timestamp)
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -108,22 +127,39 @@ class UdpLink:
             if self.locked and addr != self.remote:
                 counters.rx_foreign += 1
                 continue
-            self._remember(addr)
+            signing = self.signing.active
+            if not signing:
+                self._remember(addr)
+            bad_before = counters.rx_bad + counters.signing.rejected
             try:
                 parsed = self.mav.parse_buffer(data) or ()
             except mavlink2.MAVError:
                 parsed = ()
                 counters.rx_bad += 1
+            accepted = False
             if self._drop_partial_frame():
                 counters.rx_bad += 1
             for msg in parsed:
                 if msg.get_type() == "BAD_DATA":
+                    # a signing rejection is counted by its reason in counters.signing
+                    if msg.reason != _SIGNATURE_REJECTED:
+                        counters.rx_bad += 1
+                elif isinstance(msg, mavlink2.MAVLink_unknown):
+                    # an id this dialect lacks has no CRC_EXTRA, so its CRC cannot be checked:
+                    # one flipped msgid bit passes as such; refused as PX4's parser does
                     counters.rx_bad += 1
                 else:
+                    accepted = True
                     counters.rx_messages += 1
                     messages.append((msg, addr))
                     if self.tap_rx is not None:
                         self.tap_rx(msg.get_msgbuf())
+            if not accepted and counters.rx_bad + counters.signing.rejected == bad_before:
+                # nothing in it parsed and nothing was counted yet (an empty datagram, bytes
+                # pymavlink skipped silently): still one rejected datagram, never a silent one
+                counters.rx_bad += 1
+            if signing and accepted:
+                self._remember(addr)  # a sender without the key is not answered
 
     def _drop_partial_frame(self) -> bool:
         """Forget bytes left over from this datagram: over UDP a frame never spans datagrams,
@@ -160,7 +196,14 @@ class UdpLink:
         self.send_bytes(msg.pack(self.mav))
 
     def send_bytes(self, frame: bytes) -> None:
-        """Send an already packed frame (a routed message keeps its original header)."""
+        """Send an already packed frame (a routed message keeps its original header; on a
+        signing link an unsigned one is signed here, so that all this link sends is signed)."""
+        if self.signing.active:
+            signed = self.signing.sign_frame(frame)
+            if signed is None:
+                self.counters.signing.tx_unsignable += 1
+                return
+            frame = signed
         if self.tap_tx is not None:
             self.tap_tx(frame)
         for addr in self.destinations():

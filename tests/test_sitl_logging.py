@@ -85,8 +85,17 @@ def test_every_topic_is_present_at_its_rate(logged_flight) -> None:
     assert abs(steps - flight_s * RATE_HZ) <= 2, (steps, flight_s)
     for topic in ("/sim/env/gust", "/mavlink/raw/fcu_to_sim"):
         assert abs(len(by_topic[topic]) - steps) <= 2, (topic, len(by_topic[topic]), steps)
-    # the simulator sends four frames per step: truth, odometry, ground truth, IMU
-    assert abs(len(by_topic["/mavlink/raw/sim_to_fcu"]) - 4 * steps) <= 8
+    # the simulator sends four frames per step: truth, odometry, ground truth, IMU (its 1 Hz
+    # wall-clock heartbeats and STATUSTEXTs come on top, as many as the run took wall seconds)
+    lockstep_ids = {
+        mavlink2.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY,
+        mavlink2.MAVLINK_MSG_ID_ODOMETRY,
+        mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION,
+        mavlink2.MAVLINK_MSG_ID_HIL_SENSOR,
+    }
+    sim_frames = [decode_raw_frame(d) for _, d in by_topic["/mavlink/raw/sim_to_fcu"]]
+    lockstep = [f for f in sim_frames if int.from_bytes(f[7:10], "little") in lockstep_ids]
+    assert abs(len(lockstep) - 4 * steps) <= 8, (len(lockstep), steps)
     # controller internals at the control rate while a reference exists (armed, flying)
     flying = len(by_topic["/fcu/ctrl/ref"])
     assert flying > 0.5 * steps
@@ -237,6 +246,9 @@ def test_replay_reproduces_the_gcs_link_at_the_requested_speed(logged_flight) ->
     by_topic, _, _, _ = read_all(path)
     logged = by_topic["/mavlink/raw/fcu_to_gcs"]
     listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    # room for seconds of replay: a test process descheduled on a loaded machine must not
+    # lose datagrams to a full socket buffer (that would be the test's loss, not replay's)
+    listener.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
     listener.bind(("127.0.0.1", 0))
     listener.settimeout(0.5)
     port = listener.getsockname()[1]
