@@ -116,6 +116,7 @@ class MissionCounters:
     uploads_aborted: int = 0  # client sent an ACK, or superseded its own upload
     downloads_completed: int = 0
     downloads_abandoned: int = 0  # client went quiet, aborted or superseded the download
+    downloads_unacknowledged: int = 0  # every item sent, no ACK, another partner came
     rerequests: int = 0  # out-of-order, duplicate or timed-out items requested again
     denied: int = 0  # messages from a second partner during a transaction
     ignored: int = 0  # stray items and ACKs outside any transaction
@@ -141,6 +142,7 @@ class _Upload:
 class _Download:
     partner: Partner
     last_activity_s: float
+    sent_last: bool = False  # the last item went out; only the client's ACK is missing
 
 
 @dataclass(frozen=True, slots=True)
@@ -280,7 +282,7 @@ class MissionServer:
             self._transaction = None  # an error ACK ends the transfer (§2.6)
             return (SendAck(partner, mavlink2.MAV_MISSION_INVALID_SEQUENCE),)
         # Requests without a preceding REQUEST_LIST are served too: reading is harmless.
-        self._transaction = _Download(partner, now_s)
+        self._transaction = _Download(partner, now_s, sent_last=seq == len(self.mission) - 1)
         item = replace(self.mission[seq], current=int(seq == self.current_seq))
         return (SendItem(partner, item),)
 
@@ -370,6 +372,17 @@ class MissionServer:
 
     def _refuse_other_partner(self, partner: Partner, mission_type: int) -> tuple[Outgoing, ...]:
         transaction = self._transaction
+        # MAVProxy 1.8 never ACKs a download (§2.6 says it should): with every item sent
+        # nothing is left to protect, so another partner need not wait out the 9 s idle
+        # timeout. The same client re-requesting an item keeps its transaction.
+        if (
+            isinstance(transaction, _Download)
+            and transaction.sent_last
+            and transaction.partner != partner
+        ):
+            self.counters.downloads_unacknowledged += 1
+            self._transaction = None
+            return ()
         if transaction is not None and transaction.partner != partner:
             self.counters.denied += 1
             return (SendAck(partner, mavlink2.MAV_MISSION_DENIED, mission_type),)

@@ -79,6 +79,11 @@ class RejectionCounts:
     ftp_malformed: int = 0  # FTP payloads that could not be decoded (size > 239, short)
     ftp_refused_paths: int = 0  # FTP paths outside the gust folder, with NUL, not UTF-8
 
+    def refusals(self) -> tuple[int, int, int, int]:
+        """The counts only hostile or broken input raises (an FTP NAK alone is also the
+        normal end of a listing or a read: EOF)."""
+        return (self.foreign, self.bad_frames, self.ftp_malformed, self.ftp_refused_paths)
+
     def texts(self) -> tuple[str, str]:
         """Two sentences of at most 50 characters each (one STATUSTEXT each) for counts
         below a million."""
@@ -201,13 +206,14 @@ class HilServer:
         )
 
     def _report_rejections(self, now_s: float) -> None:
-        """STATUSTEXT the rejected-input counts when they grew: at once for the first, then
-        at most every REJECTION_REPORT_PERIOD_S (the FCU forwards them to the ground and logs
-        them), so an attack on the HIL port or the FTP service is never silent."""
+        """STATUSTEXT the rejected-input counts when a refusal count grew: at once for the
+        first, then at most every REJECTION_REPORT_PERIOD_S (the FCU forwards them to the
+        ground and logs them), so an attack on the HIL port or the FTP service is never
+        silent while a normal flight (whose FTP transfers end on a NAK EOF) says nothing."""
         if now_s < self._next_rejection_report_s:
             return
         counts = self.rejections()
-        if counts == self._reported_rejections:
+        if counts.refusals() == self._reported_rejections.refusals():
             return
         self._reported_rejections = counts
         self._next_rejection_report_s = now_s + REJECTION_REPORT_PERIOD_S

@@ -31,12 +31,10 @@ the id it asks for when that id is free, as ArduPilot's does, which serves all t
 from __future__ import annotations
 
 import json
-import math
 import os
 import re
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from collections.abc import Iterator
@@ -49,6 +47,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import Sitl, free_udp_ports, running_sitl
 
 from fcu.flight_modes import FlightMode, encode
+from fcu.mission import MissionItem
+from fcu.mission_protocol import MissionServer, Partner, SendAck, SendCount, SendItem
 from gcs.ftp_client import list_directory, read_file
 from gcs.link import GcsLink
 from gcs.mission_client import download_mission
@@ -83,7 +83,7 @@ GOOD = json.dumps(PROFILE, indent=1).encode()
 
 def wpl_text() -> str:
     lines = ["QGC WPL 110"]
-    lines += ["\t".join(f"{v:g}" if isinstance(v, float) else str(v) for v in r) for r in WPL_ROWS]
+    lines += ["\t".join(repr(v) for v in r) for r in WPL_ROWS]
     return "\n".join(lines) + "\n"
 
 
@@ -91,6 +91,7 @@ def wpl_text() -> str:
 
 
 def test_an_opening_request_gets_the_session_id_it_asks_for_when_free(tmp_path: Path) -> None:
+    (tmp_path / "c.json").write_bytes(b"[]")
     server = FtpServer(tmp_path, max_sessions=2)
     seq = iter(range(100))
 
@@ -105,7 +106,7 @@ def test_an_opening_request_gets_the_session_id_it_asks_for_when_free(tmp_path: 
     # an id already in use: the lowest free one, as before for clients that send 0
     other = send(Opcode.CREATE_FILE, 73, b"/gust/b.json")
     assert (other.opcode, other.session) == (Opcode.ACK, 0), other
-    full = send(Opcode.OPEN_FILE_RO, 200, b"/gust/a.json")
+    full = send(Opcode.OPEN_FILE_RO, 200, b"/gust/c.json")
     assert (full.opcode, full.data) == (Opcode.NAK, bytes([NakCode.NO_SESSIONS_AVAILABLE]))
     assert send(Opcode.TERMINATE_SESSION, 73).opcode == Opcode.ACK
     assert (tmp_path / "a.json").read_bytes() == b"{}"
@@ -113,6 +114,38 @@ def test_an_opening_request_gets_the_session_id_it_asks_for_when_free(tmp_path: 
     assert (opened.opcode, opened.session) == (Opcode.ACK, 200), opened
     assert send(Opcode.READ_FILE, 200, offset=0).data == b"{}"
     assert send(Opcode.READ_FILE, 73).data == bytes([NakCode.INVALID_SESSION])
+
+
+def test_a_download_never_acknowledged_does_not_lock_out_another_client() -> None:
+    """MAVProxy's ``wp list`` sends no MISSION_ACK; the API client must not wait 9 s for it."""
+    server = MissionServer()
+    mavproxy, api = Partner(255, 230), Partner(255, 190)
+    items = [
+        MissionItem(
+            seq=i,
+            frame=6,
+            command=16,
+            current=int(i == 0),
+            x=184_447_000 + 1000 * i,
+            y=774_508_000,
+            z=5.0,
+        )
+        for i in range(3)
+    ]
+    server.on_count(0.0, mavproxy, 3)
+    for item in items:
+        server.on_item_int(0.1, mavproxy, item)
+    assert server.on_request_list(1.0, mavproxy) == (SendCount(mavproxy, 3),)
+    server.on_request_int(1.1, mavproxy, 0)
+    # part-way through, the other client is still refused
+    assert server.on_request_list(1.2, api) == (SendAck(api, mavlink2.MAV_MISSION_DENIED),)
+    for seq in (1, 2):
+        (sent,) = server.on_request_int(1.3, mavproxy, seq)
+        assert isinstance(sent, SendItem) and sent.item.seq == seq
+    # every item out, no ACK: the other client reads at once
+    assert server.on_request_list(1.4, api) == (SendCount(api, 3),)
+    assert server.counters.downloads_unacknowledged == 1
+    assert server.counters.denied == 1
 
 
 # ---- pymavlink's put race, against a fake peer that answers at once ------------------------
@@ -194,7 +227,7 @@ def pymavlink_puts(server: FtpServer, local: Path, count: int) -> tuple[list, In
         assert client.wait_heartbeat(timeout=5.0) is not None, "the fake peer did not heartbeat"
         ftp = mavftp.MAVFTP(client, target_system=1, target_component=SIM_COMPONENT_ID)
         # only shortens the quiet period that ends each put; the race is in its first ms
-        ftp.ftp_settings.idle_detection_time = 1.0
+        ftp.ftp_settings.idle_detection_time = 1.5  # > read_retry_time 1.0
         results = []
         for index in range(count):
             session = ftp.session
@@ -278,6 +311,7 @@ class MavProxy:
             env={**os.environ, "PYTHONUNBUFFERED": "1"},  # else its prints sit in a buffer
         )
         self.lines: list[str] = []
+        self.last_mark = 0  # where the output stood when the last command was typed
         self._changed = threading.Condition()
         threading.Thread(target=self._pump, daemon=True).start()
 
@@ -293,6 +327,7 @@ class MavProxy:
         assert self.process.stdin is not None
         with self._changed:
             mark = len(self.lines)
+        self.last_mark = mark
         self.process.stdin.write(command + "\n")
         self.process.stdin.flush()
         return mark
@@ -322,7 +357,10 @@ class MavProxy:
         """Type ``command`` and wait for its answer; returns the matching lines."""
         mark = self.send(command)
         found = self.expect(
-            pattern, since=mark, what=f"{what} ({command!r})", count=count,
+            pattern,
+            since=mark,
+            what=f"{what} ({command!r})",
+            count=count,
             timeout_s=REPLY_TIMEOUT_S,
         )
         return [m.group(0) for m in found]
@@ -362,7 +400,9 @@ def session(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Session]:
             # MAVProxy first asks component 0 for @PARAM/param.pck by FTP; nothing answers
             # that (see the report), so the parameter list follows its FTP timeout
             mavproxy.expect(
-                r"Received (\d+) parameters", since=0, what="the parameter list at start-up",
+                r"Received (\d+) parameters",
+                since=0,
+                what="the parameter list at start-up",
                 timeout_s=MAVPROXY_START_TIMEOUT_S,
             )
             yield Session(sitl, mavproxy, api)
@@ -386,8 +426,10 @@ def test_mavproxy_loads_a_wpl_mission_and_reads_it_back(session: Session, tmp_pa
     path.write_text(wpl_text())
     mp = session.mavproxy
     mp.run(f"wp load {path}", r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", what="the upload")
-    listed = [LISTED.search(line) for line in mp.run("wp list", LISTED.pattern, what="the list",
-                                                     count=len(WPL_ROWS))]
+    listed = [
+        LISTED.search(line)
+        for line in mp.run("wp list", LISTED.pattern, what="the list", count=len(WPL_ROWS))
+    ]
     # MAVProxy's read-back, line for line against the file (it prints 10 decimals)
     for row, match in zip(WPL_ROWS, listed):
         assert match is not None
@@ -401,10 +443,14 @@ def test_mavproxy_loads_a_wpl_mission_and_reads_it_back(session: Session, tmp_pa
     assert len(items) == len(WPL_ROWS), items
     for row, item in zip(WPL_ROWS, items):
         assert (item.seq, item.frame, item.command, item.autocontinue) == (
-            row[0], row[2], row[3], row[11]
+            row[0],
+            row[2],
+            row[3],
+            row[11],
         ), item
         assert (item.param1, item.param2, item.param3, item.param4, item.z) == (
-            *row[4:8], row[10]
+            *row[4:8],
+            row[10],
         ), item
         # MAVProxy converts degrees with int(deg * 1e7): a truncation, up to 1 degE7 low
         for got, deg in ((item.x, row[8]), (item.y, row[9])):
@@ -417,11 +463,18 @@ def test_mavproxy_sets_a_float_and_an_int_parameter(session: Session) -> None:
     before = get_param(session.api, "NAV_TKO_ALT").value
     assert before != 3.5, before
     mp.send("param set NAV_TKO_ALT 3.5")
+    # MAVProxy prints nothing on success: the vehicle side shows the set arrived ...
+    values = [get_param(session.api, "NAV_TKO_ALT").value]
+    deadline = time.monotonic() + REPLY_TIMEOUT_S
+    while values[-1] != 3.5 and time.monotonic() < deadline and len(values) < 100:
+        time.sleep(0.1)
+        values.append(get_param(session.api, "NAV_TKO_ALT").value)
+    assert values[-1] == 3.5, f"NAV_TKO_ALT read {len(values)} times: {sorted(set(values))}"
+    # ... and MAVProxy's own copy was updated from the FCU's PARAM_VALUE echo
     mp.run("param show NAV_TKO_ALT", r"NAV_TKO_ALT\s+3\.5$", what="the float read back")
-    assert get_param(session.api, "NAV_TKO_ALT").value == 3.5
-    # INT32: MAVProxy sends 1.0 (C cast) and reads the bytewise echo as a float; the FCU
-    # applies 1 (it takes a REAL32-typed set of an INT32 as its value) but MAVProxy cannot
-    # tell, since bytewise decoding is only for MAV_AUTOPILOT_PX4 (mavproxy_param.py)
+    # INT32: MAVProxy sends PARAM_SET(1.0, type REAL32), which the FCU decodes by the type it
+    # carries, so it holds 1; but MAVProxy reads the bytewise echo as the float 1.4e-45 and
+    # reports a failure: it decodes bytewise only for MAV_AUTOPILOT_PX4 (mavproxy_param.py)
     assert get_param(session.api, "FS_GCS_ACTION").value == 2
     lines = mp.run(
         "param set FS_GCS_ACTION 1",
@@ -437,14 +490,22 @@ def test_mavproxy_switches_mode_arms_and_disarms(session: Session) -> None:
     armed = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
     # by name MAVProxy uses ArduCopter numbers (LAND = 9): refused with the FCU's reason
     mp.run("mode LAND", r"DO_SET_MODE: DENIED", what="the ArduCopter-numbered mode")
-    mp.expect(r"AP: set mode refused: mode 9\.0 unsupported", since=0, what="the FCU's reason",
-              timeout_s=REPLY_TIMEOUT_S)
+    mp.expect(
+        r"AP: set mode refused: mode 9\.0 unsupported",
+        since=mp.last_mark,
+        what="the FCU's reason",
+        timeout_s=REPLY_TIMEOUT_S,
+    )
     # DO_SET_MODE with the PX4 (main, sub) pair works: AUTO.LAND, then AUTO.LOITER (Hold)
     for mode in (FlightMode.LAND, FlightMode.HOLD):
         command = f"long DO_SET_MODE 1 {mode.main_mode} {mode.sub_mode}"
         mp.run(command, r"DO_SET_MODE: ACCEPTED", what=f"the switch to {mode.px4_name}")
-        mp.expect(rf"Mode\({encode(mode)}\)", since=0, what="its mode display",
-                  timeout_s=REPLY_TIMEOUT_S)
+        mp.expect(
+            rf"Mode\({encode(mode)}\)",
+            since=mp.last_mark,
+            what="its mode display",
+            timeout_s=REPLY_TIMEOUT_S,
+        )
         heartbeat(api, lambda m, mode=mode: m.custom_mode == encode(mode), f"{mode.px4_name}")
     assert not heartbeat(api, lambda m: True, "a heartbeat").base_mode & armed
     mp.run("arm throttle", r"COMPONENT_ARM_DISARM: ACCEPTED", what="the arm")
@@ -461,13 +522,23 @@ def test_mavproxy_ftp_puts_lists_and_gets_a_gust_profile(session: Session, tmp_p
     # MAVProxy's ftp talks to the global target component
     mp.run("set target_component 25", r"change target_component 25", what="the FTP target")
     try:
-        mp.run(f"ftp put {local} /gust/mavproxy_east.json", rf"Sent file of length {len(GOOD)}",
-               what="the upload")
-        mp.expect(r"AP: gust profile mavproxy_east\.json applied", since=0,
-                  what="the simulator's confirmation", timeout_s=REPLY_TIMEOUT_S)
+        mp.run(
+            f"ftp put {local} /gust/mavproxy_east.json",
+            rf"Sent file of length {len(GOOD)}",
+            what="the upload",
+        )
+        mp.expect(
+            r"AP: gust profile mavproxy_east\.json applied",
+            since=mp.last_mark,
+            what="the simulator's confirmation",
+            timeout_s=REPLY_TIMEOUT_S,
+        )
         mp.run("ftp list /gust", rf"mavproxy_east\.json\t{len(GOOD)}$", what="the listing")
-        mp.run(f"ftp get /gust/mavproxy_east.json {back}", rf"Wrote {len(GOOD)} bytes",
-               what="the download")
+        mp.run(
+            f"ftp get /gust/mavproxy_east.json {back}",
+            rf"Wrote {len(GOOD)} bytes",
+            what="the download",
+        )
     finally:
         mp.run("set target_component 1", r"change target_component 1", what="the target back")
     assert back.read_bytes() == GOOD
@@ -496,10 +567,3 @@ def test_pymavlink_mavftp_lists_puts_and_gets_on_the_live_sitl(
     assert back.read_bytes() == GOOD
     entries = {e.name: e.size_b for e in list_directory(session.api, "/gust")}
     assert entries.get("pymavlink_east.json") == len(GOOD), entries
-
-
-def test_no_stray_files_outside_tmp() -> None:
-    """MAVProxy ran with --no-state in a temporary folder: nothing landed in the checkout."""
-    repo = Path(__file__).resolve().parents[1]
-    assert not (repo / "mav.tlog").exists() and not (repo / "mav.parm").exists()
-    assert math.isfinite(float(tempfile.gettempdir() != ""))

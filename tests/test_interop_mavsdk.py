@@ -46,11 +46,12 @@ from mavsdk.plugins.param import Param
 from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 from sitl_harness import Sitl, running_sitl
 
+from gcs.fly import DEFAULT_MISSION_PATH
 from sim_bridge.geodesy import GeoPoint, LocalTangentPlane
+from sim_bridge.gust_profile import bundled_profile_path
 
-REPO = Path(__file__).resolve().parents[1]
-BUNDLED_PLAN = REPO / "gcs" / "missions" / "jezero_survey.plan"
-GUST_EXAMPLE = REPO / "sim_bridge" / "gust_profiles" / "S1_light.json"
+BUNDLED_PLAN = DEFAULT_MISSION_PATH
+GUST_EXAMPLE = bundled_profile_path("S1_light")
 LTP = LocalTangentPlane()
 HOME_LAT_DEG, HOME_LON_DEG = 18.4447, 77.4508  # the default home (Jezero crater)
 SIM_COMPONENT_ID = 25

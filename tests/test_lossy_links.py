@@ -25,7 +25,6 @@ import struct
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
-from pathlib import Path
 from typing import NoReturn
 
 import pytest
@@ -43,6 +42,7 @@ from fcu.mission_protocol import (
     SendAck,
     SendRequestInt,
 )
+from gcs.fly import DEFAULT_MISSION_PATH
 from gcs.ftp_client import MAX_RETRIES as FTP_RETRIES
 from gcs.ftp_client import REPLY_TIMEOUT_S as FTP_TIMEOUT_S
 from gcs.ftp_client import FtpClient, UploadResult, upload_gust_profile
@@ -53,10 +53,10 @@ from gcs.mission_client import download_mission, upload_mission
 from gcs.mission_files import load_mission_file
 from gcs.param_client import PARAM_RETRIES, PARAM_TIMEOUT_S, get_param, set_param
 from gcs.params_file import as_float32
+from sim_bridge.gust_profile import bundled_profile_path
 
-ROOT = Path(__file__).resolve().parents[1]
-SURVEY_PLAN = ROOT / "gcs" / "missions" / "jezero_survey.plan"
-GUST_PROFILE = ROOT / "sim_bridge" / "gust_profiles" / "S1_light.json"
+SURVEY_PLAN = DEFAULT_MISSION_PATH
+GUST_PROFILE = bundled_profile_path("S1_light")
 LOSS = 0.30
 LOSSY = Impairment(loss=LOSS, delay_s=0.005, jitter_s=0.015)
 PROXY_LIFETIME_S = 300.0  # the module takes well under a minute; this only bounds a hang

@@ -30,6 +30,7 @@ from sitl_harness import (
 )
 from test_sitl_e2e import square_mission
 
+from fcu.fcu_params import FcuParams
 from fcu.flight_modes import FlightMode, decode
 from fcu.launcher import Child, start_child, stop_child, wait_ready
 from sim_bridge import hil_codec
@@ -151,7 +152,9 @@ def test_fcu_reports_simulator_loss_and_disarms_on_the_ground() -> None:
             what="system_status CRITICAL",
         )
         gcs.wait("HEARTBEAT", lambda m: not m.base_mode & 128, timeout_s=5.0, what="disarm")
-        assert time.monotonic() - frozen_at >= 1.0  # FS_SIM_TIMEOUT, wall clock
+        silent_s = time.monotonic() - frozen_at
+        # not before FS_SIM_TIMEOUT of wall clock (the FCU must not declare the loss early)
+        assert silent_s >= FcuParams().sim_timeout_s, silent_s
         gcs.wait_statustext("simulator data lost")
         assert hb.get_srcComponent() == 1
         # arming is refused while the simulator is silent, with the reason
