@@ -393,8 +393,9 @@ def sys_status_bits(s: TelemetrySnapshot) -> tuple[int, int, int]:
 
 
 def comm_drop_rate_cpct(errors: int, received: int) -> int:
-    """``drop_rate_comm`` in c% (0..10000): refused frames over all frames received since
-    boot, as ArduPilot computes it from its links' receive status (PX4 leaves it 0)."""
+    """``drop_rate_comm`` in c% (0..10000, common.xml's unit): refused frames over all
+    frames received on the ground links since boot (common.xml: "dropped packets on all
+    links (packets that were corrupted on reception on the MAV)")."""
     total = errors + received
     return 0 if total == 0 else min(10_000, round(10_000 * errors / total))
 
