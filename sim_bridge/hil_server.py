@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import select
+import socket
 import sys
 import time
 import traceback
@@ -54,6 +55,7 @@ from sim_bridge.truth_record import TRUTH_ARRAY_ID, TRUTH_ARRAY_NAME, TruthSampl
 SIM_COMPONENT_ID = 25  # ARCHITECTURE.md: the simulator is component 25 behind the HIL link
 HEARTBEAT_PERIOD_S = 1.0
 _POLL_S = 0.2  # longest select() while idle, so a stop request is seen within this time
+IP_RECVERR = getattr(socket, "IP_RECVERR", 11)  # Linux <linux/in.h>; Python does not export it
 FCU_LOST_S = 10.0  # wall time without an answer after which a silent FCU is given up
 REJECTION_REPORT_PERIOD_S = 5.0  # rejected-input counts: at the first, then at most this often
 
@@ -92,6 +94,21 @@ class RejectionCounts:
             f"sim FTP: {self.ftp_naks} NAK {self.ftp_malformed} malformed"
             f" {self.ftp_refused_paths} paths",
         )
+
+
+def report_closed_port(sock: socket.socket, peer: tuple[str, int]) -> None:
+    """Make the socket report the peer's closed port (ECONNREFUSED from the ICMP
+    port-unreachable of a send) as a receive error, so a dead FCU is noticed at once.
+
+    On Linux IP_RECVERR does that for an unconnected socket, which keeps receiving from
+    other senders: the link counts and ignores them (``rx_foreign``), so an attack on the HIL
+    port is visible. Elsewhere the socket is connected to the peer instead (the kernel then
+    drops other senders' datagrams before they are counted).
+    """
+    if sys.platform.startswith("linux"):
+        sock.setsockopt(socket.IPPROTO_IP, IP_RECVERR, 1)
+    else:
+        sock.connect(peer)
 
 
 class HilServer:
@@ -311,9 +328,7 @@ class HilServer:
                     if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1:
                         # lockstep is point to point: only this autopilot drives the plant
                         self.link.lock_to(sender)
-                        # connected, the socket reports the FCU's closed port (ECONNREFUSED
-                        # from ICMP port-unreachable) as a receive error: the FCU has died
-                        self.link.sock.connect(sender)
+                        report_closed_port(self.link.sock, sender)
                         return True
         return False
 

@@ -94,14 +94,6 @@ HOSTILE_FLOAT = st.one_of(EXTREME_FLOAT32, FLOAT32)
 # ---- the attacker ----------------------------------------------------------------------------
 
 
-def udp_no_ports() -> int:
-    """The host's count of UDP datagrams refused for want of a receiving socket (they include
-    those sent to a connected socket by another address): /proc/net/snmp ``Udp: NoPorts``."""
-    rows = [line.split() for line in Path("/proc/net/snmp").read_text().splitlines()]
-    header, values = [r for r in rows if r[0] == "Udp:"][:2]
-    return int(values[header.index("NoPorts")])
-
-
 def udp_drops(port: int) -> int:
     """Datagrams the kernel dropped for the socket bound to 127.0.0.1:``port``."""
     wanted = f"0100007F:{port:04X}"
@@ -208,7 +200,6 @@ class Flight:
     stop: threading.Event = field(default_factory=threading.Event)
     thread: threading.Thread | None = None
     expected_bad: int = 0  # unparsable datagrams sent to the ground links, all categories
-    no_ports_start: int = field(default_factory=udp_no_ports)
     errors_after_garbage: int | None = None  # errors_comm once the last garbage was counted
     tried: dict[str, int] = field(default_factory=dict)
     counted: dict[str, str] = field(default_factory=dict)
@@ -807,21 +798,19 @@ def test_hil_port_foreign_frames(flight: Flight) -> None:
     n = run_examples(strategy, send, 300)
     total_to_sim = a.sent[ports.sim]
     drops = udp_drops(ports.sim)
-    time.sleep(0.5)
-    refused_by_kernel = udp_no_ports() - f.no_ports_start
+    # every datagram of every category that reached the simulator's socket is counted there as
+    # foreign (its summary STATUSTEXT comes at most every 5 s: wait for one that covers them)
     summary = f.sim_summary(
-        r"sim rejected: (?P<foreign>\d+) foreign, (?P<bad>\d+) bad", {}, "HIL port"
+        r"sim rejected: (?P<foreign>\d+) foreign, (?P<bad>\d+) bad",
+        {"foreign": total_to_sim - drops},
+        "HIL port",
     )
     f.tried["HIL port (valid frames)"] = n
     f.counted["HIL port (all categories)"] = (
         f"{total_to_sim} datagrams sent to the HIL port: the sim counted {summary['foreign']}"
-        f" foreign, the kernel refused {refused_by_kernel} (host-wide Udp NoPorts: the sim's"
-        f" socket is connected to the FCU), {drops} dropped on a full buffer;"
-        f" {summary['bad']} bad frames from the FCU"
+        f" foreign, {drops} dropped on a full buffer; {summary['bad']} bad frames from the FCU"
     )
-    assert summary["foreign"] + refused_by_kernel + drops >= total_to_sim, f.counted[
-        "HIL port (all categories)"
-    ]
+    assert summary["foreign"] + drops >= total_to_sim, f.counted["HIL port (all categories)"]
     assert summary["bad"] == 0, f"the FCU's own HIL frames were refused: {summary}"
 
 
