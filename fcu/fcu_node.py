@@ -204,7 +204,10 @@ class FcuNode:
         now = time.perf_counter()
         fresh = self.sim_watch.last_seen_s is not None and not self.sim_watch.lost
         recent = now - (self.sim_watch.last_seen_s or 0.0) < self.sim_watch.timeout_s
-        fresh = fresh and (recent or self._sim_data_waiting())
+        # a step read but not answered yet, or one waiting in the socket: the simulator is
+        # waiting for us, any silence measured is this process's own (descheduled)
+        owed = self._pending_usec is not None
+        fresh = fresh and (recent or owed or self._sim_data_waiting())
         return ArmCheck(nav_ok=self.nav is not None and fresh, sim_ok=fresh)
 
     def _sim_data_waiting(self) -> bool:
@@ -454,6 +457,9 @@ class FcuNode:
         self._last_answer = answer
         self._stepped_usec = time_usec
         self.links.hil.send_bytes(answer)  # first: the simulator integrates while we go on
+        # the simulator owes the next step from now: its silence is counted from our answer,
+        # not from its last frame (a slow step of ours is not a silent simulator)
+        self.sim_watch.seen(time.perf_counter())
         self.counters.steps += 1
         log = self.flight_log
         if log is not None:
