@@ -217,12 +217,12 @@ def flown_items(mission: MissionFile) -> tuple[int, ...]:
 
 
 def _progress(say: Say, what: str) -> Callable[[int, int], None]:
-    """A progress callback that reports at most every 25 % (and the end)."""
+    """A progress callback that reports at most every 25 % (the caller says when it is done)."""
     shown = [-1]
 
     def report(done: int, total: int) -> None:
         quarter = 4 * done // max(total, 1)
-        if quarter != shown[0] and (quarter > shown[0]):
+        if quarter > shown[0]:
             shown[0] = quarter
             if done < total:
                 say(f"{what}: {done}/{total}")

@@ -116,8 +116,8 @@ def test_mode_names_are_checked_before_connecting(sitl: Sitl) -> None:
 def test_a_command_the_vehicle_refuses_says_why(sitl: Sitl) -> None:
     done = gcs(sitl, "mode", "position")  # no manual input in SITL: refused
     assert done.returncode == 1, done
-    result = mavlink2.enums["MAV_RESULT"]
-    assert any(result[r].name in done.stderr for r in result if r in (1, 2, 3, 4)), done.stderr
+    # the refusal names its MAV_RESULT (DENIED here) and quotes the FCU's reason
+    assert "refused (MAV_RESULT_DENIED)" in done.stderr, done.stderr
 
 
 def test_monitor_shows_the_vehicle(sitl: Sitl) -> None:
