@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -124,11 +125,16 @@ def _record_step(
     flight_log.step(t, time_usec, nav, ref, loop_output, controller.name, controller)
 
 
-def simulate(config: SimulationConfig, flight_log: FlightLog | None = None) -> SimulationReport:
+def simulate(
+    config: SimulationConfig,
+    flight_log: FlightLog | None = None,
+    on_step: Callable[[VehicleState, ActuatorCommands], None] | None = None,
+) -> SimulationReport:
     """Fly ``config.trajectory`` for ``config.duration_s`` and report the tracking figures.
 
     With ``flight_log`` every step's reference, controller internals, truth and gust are
-    recorded (the topics of the SITL's log, without the MAVLink ones).
+    recorded (the topics of the SITL's log, without the MAVLink ones). ``on_step(truth,
+    commands)`` sees every step's true state and the commands applied over it.
     """
     dt = 1.0 / config.rate_hz
     steps = round(config.duration_s * config.rate_hz)
@@ -177,6 +183,8 @@ def simulate(config: SimulationConfig, flight_log: FlightLog | None = None) -> S
             _record_step(
                 flight_log, k, t, dt, plant, truth, wind, nav, ref, out, commands, controller
             )
+        if on_step is not None:
+            on_step(truth, commands)
         truth = plant.step(commands, wind.vel_enu_mps, dt)
     wall = time.perf_counter() - wall0
 

@@ -333,8 +333,9 @@ class HilServer:
         return False
 
     def run(self, stop: Callable[[], bool], max_steps: int | None = None) -> SimCounters:
-        """Step until ``stop()`` is true (checked at least every 0.2 s) or ``max_steps``."""
-        if not self.wait_for_fcu(stop):
+        """Step until ``stop()`` is true (checked at least every 0.2 s) or ``max_steps``
+        steps in all; a second call goes on with the FCU the first one found."""
+        if not self.link.locked and not self.wait_for_fcu(stop):
             return self.counters
         self._wall0_s = time.perf_counter()
         dt_s = self.core.dt_s
