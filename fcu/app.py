@@ -168,6 +168,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f" {counters.commands} commands, {counters.forwarded} forwarded",
         flush=True,
     )
+    print(node.costs.line("fcu", counters.steps), flush=True)
     signing = node.signing_summary()
     if signing["signing"] == "on" or counters.signing_changes:
         rejected = sum(link.counters.signing.rejected for link in links.ground())

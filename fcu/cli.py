@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
+from fcu import bench_cli
 from fcu.controllers import CONTROLLERS
 from fcu.flight_log import FlightLog
 from fcu.fly_report import fly_report, format_fly_report
@@ -96,6 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_log_arguments(sim)
     add_run_parser(sub)
     add_fly_parser(sub)
+    bench_cli.add_bench_parser(sub)
     return parser
 
 
@@ -480,6 +482,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return run_sitl_command(args)
         if args.command == "fly":
             return run_fly(args)
+        if args.command == "bench":
+            return bench_cli.run_bench(args)
     except CliError as exc:
         print(f"mars-sitl: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

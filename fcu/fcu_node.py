@@ -56,12 +56,15 @@ from fcu.telemetry_messages import TelemetrySnapshot, build
 from fcu.telemetry_streams import StreamScheduler
 from sim_bridge import hil_codec
 from sim_bridge.geodesy import LocalTangentPlane
+from sim_bridge.lockstep_wait import SpinWait
+from sim_bridge.mavlink_codec import layout_of, pack_frame
 from sim_bridge.mavlink_link import Router, UdpLink, message_target
 from sim_bridge.param_server import ParameterServer
 from sim_bridge.param_service import PARAM_MESSAGES, addressed_to, handle_param_message
 from sim_bridge.signing import KEY_LEN_B
 from sim_bridge.state import VehicleState
 from sim_bridge.statustext import StatusTexts
+from sim_bridge.step_costs import StepCosts
 from sim_bridge.truth_record import TRUTH_ARRAY_NAME, decode_truth
 from sim_bridge.vehicle import VehicleParams
 
@@ -77,6 +80,7 @@ CAPABILITIES = (
     | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
     | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
 )
+_HIL_ACTUATOR_CONTROLS = layout_of(mavlink2.MAVLink_hil_actuator_controls_message)
 _POLL_S = 0.005  # longest select(): telemetry (50 Hz streams) is then at most 5 ms late
 # Messages of the lockstep exchange: never forwarded to a GCS (ARCHITECTURE.md routing).
 _HIL_MESSAGES = frozenset(
@@ -156,6 +160,8 @@ class FcuNode:
         )
         self.router = Router()
         self.counters = FcuCounters()
+        self.costs = StepCosts()  # wall time per section of the loop, printed at exit
+        self._pending_truth: list[mavlink2.MAVLink_message] = []  # logged after the answer
         self.gcs_watch = LinkWatch(fcu_params.gcs_timeout_s)
         self.sim_watch = LinkWatch(fcu_params.sim_timeout_s)
         self.nav: VehicleState | None = None
@@ -332,19 +338,30 @@ class FcuNode:
     def run(self, stop: Callable[[], bool]) -> FcuCounters:
         """Serve until ``stop()`` is true (checked at least every 50 ms)."""
         links = self.links.all()
+        hil = self.links.hil
+        waiter = SpinWait()  # at --speed max the simulator's next step comes within 0.2 ms
+        costs = self.costs
+        clock = time.perf_counter
         while not stop():
-            now = time.perf_counter()
-            ready, _, _ = select.select(links, [], [], self._wait_s(now))
+            now = clock()
+            ready = waiter.wait(links, self._wait_s(now))
+            t0 = clock()
+            costs.add("waiting", t0 - now)
             for link in ready:
                 for msg in link.receive():
                     try:
                         self.dispatch(link, msg)
                     except Exception as exc:  # a bug must not take the vehicle down
                         self._internal_error(msg.get_type(), exc)
+                t1 = clock()
+                costs.add("MAVLink parse" if link is hil else "routing", t1 - t0)
+                t0 = t1
             if self._pending_usec is not None:
                 self._control_step(self._pending_usec)
                 self._pending_usec = None
-            self.housekeeping(time.perf_counter())
+            t0 = clock()
+            self.housekeeping(t0)
+            costs.add("telemetry", clock() - t0)
         return self.counters
 
     def _internal_error(self, kind: str, exc: Exception) -> None:
@@ -429,7 +446,7 @@ class FcuNode:
                 self._pending_usec = msg.time_usec
         elif kind == "DEBUG_FLOAT_ARRAY" and msg.name == TRUTH_ARRAY_NAME:
             if self.flight_log is not None:
-                self.flight_log.truth(msg.time_usec, decode_truth(msg.time_usec, msg.data))
+                self._pending_truth.append(msg)  # off the critical path: after the answer
         elif kind not in _HIL_MESSAGES:
             self.router.learn(msg, self.links.hil)
             self._forward(self.links.hil, msg)
@@ -444,25 +461,40 @@ class FcuNode:
         nav = self.nav
         armed = self.commander.armed
         nav_out = None
+        costs = self.costs
+        clock = time.perf_counter
+        t0 = clock()
         if nav is None:
             out = LoopOutput(IDLE, None, False)
         else:
             nav_out = self.navigator.update(t_s, nav, armed=armed)
             self.nav_out = nav_out
+            t1 = clock()
+            costs.add("navigator", t1 - t0)
+            t0 = t1
             out = self.loop.step(t_s, nav, nav_out.reference, armed)
         self.last_output = out
-        answer = mavlink2.MAVLink_hil_actuator_controls_message(
-            **hil_codec.actuator_controls_fields(out.commands, time_usec, self.commander.armed)
-        ).pack(self.links.hil.mav)
+        t1 = clock()
+        costs.add("controller", t1 - t0)
+        answer = pack_frame(
+            self.links.hil.mav,
+            _HIL_ACTUATOR_CONTROLS,
+            hil_codec.actuator_controls_fields(out.commands, time_usec, self.commander.armed),
+        )
         self._last_answer = answer
         self._stepped_usec = time_usec
+        t2 = clock()
         self.links.hil.send_bytes(answer)  # first: the simulator integrates while we go on
+        t3 = clock()
+        costs.add("MAVLink pack", t2 - t1)
+        costs.add("send", t3 - t2)
         # the simulator owes the next step from now: its silence is counted from our answer,
         # not from its last frame (a slow step of ours is not a silent simulator)
         self.sim_watch.seen(time.perf_counter())
         self.counters.steps += 1
         log = self.flight_log
         if log is not None:
+            self._log_truth()
             log.write_pending()
             if nav is not None and nav_out is not None:
                 log.step(
@@ -475,8 +507,17 @@ class FcuNode:
                     self.loop.controller,
                 )
                 log.mode(t_s, armed, nav_out.mode.px4_name, nav_out.landed_state)
+            costs.add("logging", clock() - t3)
         if nav_out is not None:
             self._navigator_events(nav_out)
+
+    def _log_truth(self) -> None:
+        """The simulator's truth frames received since the last call, into the log."""
+        if self.flight_log is None or not self._pending_truth:
+            return
+        for msg in self._pending_truth:
+            self.flight_log.truth(msg.time_usec, decode_truth(msg.time_usec, msg.data))
+        self._pending_truth.clear()
 
     def _navigator_events(self, nav_out: NavigatorOutput) -> None:
         for event in nav_out.events:
@@ -734,6 +775,7 @@ class FcuNode:
         self._report_signing(now)
         self._failsafes(now)
         if self.flight_log is not None:
+            self._log_truth()
             self.flight_log.write_pending()
             self.flight_log.clock(now, self.counters.stalls)
 

@@ -295,6 +295,12 @@ class MissionServer:
         if transaction is None or transaction.partner != partner:
             self.counters.ignored += 1
             return ()
+        if isinstance(transaction, _Upload) and result == mavlink2.MAV_MISSION_ACCEPTED:
+            # A client cancels an upload with an error result (OPERATION_CANCELLED, §2.6);
+            # an ACCEPTED one is the late ACK of its previous download, overtaken on a lossy,
+            # reordering link by this upload's MISSION_COUNT: it must not end the upload.
+            self.counters.ignored += 1
+            return ()
         self._transaction = None
         if isinstance(transaction, _Upload):
             self.counters.uploads_aborted += 1

@@ -115,6 +115,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f" {server.real_time_factor():.3f}x real time",
         flush=True,
     )
+    print(server.costs.line("sim_bridge", counters.steps), flush=True)
     flight = server.flight_real_time_factor()
     if flight is not None:
         print(

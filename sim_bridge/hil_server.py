@@ -44,12 +44,15 @@ from sim_bridge.gust_profile import (
     parse_gust_profile_json,
     steady_wind_profile,
 )
+from sim_bridge.lockstep_wait import SpinWait
+from sim_bridge.mavlink_codec import layout_of, pack_frame
 from sim_bridge.mavlink_link import UdpLink
 from sim_bridge.param_server import ParameterServer
 from sim_bridge.param_service import PARAM_MESSAGES, addressed_to, handle_param_message
 from sim_bridge.sim_core import Observation, SimCore
 from sim_bridge.sim_params import SEED_PARAM, WIND_PARAMS, SimParams
 from sim_bridge.statustext import StatusTexts
+from sim_bridge.step_costs import StepCosts
 from sim_bridge.truth_record import TRUTH_ARRAY_ID, TRUTH_ARRAY_NAME, TruthSample, encode_truth
 
 SIM_COMPONENT_ID = 25  # ARCHITECTURE.md: the simulator is component 25 behind the HIL link
@@ -58,6 +61,11 @@ _POLL_S = 0.2  # longest select() while idle, so a stop request is seen within t
 IP_RECVERR = getattr(socket, "IP_RECVERR", 11)  # Linux <linux/in.h>; Python does not export it
 FCU_LOST_S = 10.0  # wall time without an answer after which a silent FCU is given up
 REJECTION_REPORT_PERIOD_S = 5.0  # rejected-input counts: at the first, then at most this often
+_ODOMETRY = layout_of(mavlink2.MAVLink_odometry_message)
+_HIL_STATE_QUATERNION = layout_of(mavlink2.MAVLink_hil_state_quaternion_message)
+_HIL_SENSOR = layout_of(mavlink2.MAVLink_hil_sensor_message)
+_DEBUG_FLOAT_ARRAY = layout_of(mavlink2.MAVLink_debug_float_array_message)
+_TRUTH_NAME = TRUTH_ARRAY_NAME.encode()
 
 
 @dataclass(slots=True)
@@ -142,6 +150,9 @@ class HilServer:
         self.fcu_lost: str | None = None  # why the loop stopped because the FCU was gone
         self._reported_rejections = RejectionCounts()
         self._next_rejection_report_s = 0.0
+        self._readers = (link,)
+        self._waiter = SpinWait()  # the FCU's answer comes within a fraction of a millisecond
+        self.costs = StepCosts()  # wall time per section of the step, printed at exit
 
     def _record(self) -> None:
         """One ground-truth row per integrated step: step, time, flight time, 12 states."""
@@ -164,35 +175,35 @@ class HilServer:
             wind_raw_enu_mps=obs.wind.raw_vel_enu_mps,
             disturbance_acc_enu_mps2=plant.translational_disturbance_mps2(obs.wind.vel_enu_mps),
         )
-        return mavlink2.MAVLink_debug_float_array_message(
-            obs.time_usec, TRUTH_ARRAY_NAME.encode(), TRUTH_ARRAY_ID, encode_truth(sample)
-        ).pack(self.link.mav)
+        fields = {
+            "time_usec": obs.time_usec,
+            "name": _TRUTH_NAME,
+            "array_id": TRUTH_ARRAY_ID,
+            "data": encode_truth(sample),
+        }
+        return pack_frame(self.link.mav, _DEBUG_FLOAT_ARRAY, fields)
 
     def _sensor_frame(self) -> bytes:
         obs = self.core.observe()
         mav = self.link.mav
+        vehicle = self.core.vehicle
         truth = self._truth_frame(obs) if self.send_truth else b""
-        return truth + b"".join(
-            (
-                mavlink2.MAVLink_odometry_message(
-                    **hil_codec.odometry_fields(obs.nav, obs.time_usec)
-                ).pack(mav),
-                mavlink2.MAVLink_hil_state_quaternion_message(
-                    **hil_codec.hil_state_fields(
-                        obs.truth,
-                        obs.acc_enu_mps2,
-                        self.ltp,
-                        obs.time_usec,
-                        gravity_mps2=self.core.vehicle.gravity_mps2,
-                        wind_enu_mps=obs.wind.vel_enu_mps,
-                        air_density_kgpm3=self.core.vehicle.air_density_kgpm3,
-                    )
-                ).pack(mav),
-                mavlink2.MAVLink_hil_sensor_message(**hil_codec.hil_sensor_fields(obs.imu)).pack(
-                    mav
-                ),
-            )
+        odometry = pack_frame(mav, _ODOMETRY, hil_codec.odometry_fields(obs.nav, obs.time_usec))
+        state = pack_frame(
+            mav,
+            _HIL_STATE_QUATERNION,
+            hil_codec.hil_state_fields(
+                obs.truth,
+                obs.acc_enu_mps2,
+                self.ltp,
+                obs.time_usec,
+                gravity_mps2=vehicle.gravity_mps2,
+                wind_enu_mps=obs.wind.vel_enu_mps,
+                air_density_kgpm3=vehicle.air_density_kgpm3,
+            ),
         )
+        sensor = pack_frame(mav, _HIL_SENSOR, hil_codec.hil_sensor_fields(obs.imu))
+        return truth + odometry + state + sensor
 
     def _heartbeat_if_due(self, now_s: float) -> None:
         if now_s < self._next_heartbeat_s:
@@ -339,14 +350,18 @@ class HilServer:
             return self.counters
         self._wall0_s = time.perf_counter()
         dt_s = self.core.dt_s
+        costs = self.costs
+        clock = time.perf_counter
         while not stop() and (max_steps is None or self.counters.steps < max_steps):
             commands = self._exchange(stop)
             if commands is None:
                 break
             self._record()
+            t0 = clock()
             self.core.advance(commands)
             self.counters.steps += 1
-            self._last_step_wall_s = time.perf_counter()
+            self._last_step_wall_s = t1 = clock()
+            costs.add("plant", t1 - t0)
             if self._liftoff_wall_s is None and self.core.liftoff_step is not None:
                 self._liftoff_wall_s = self._last_step_wall_s
             if self.speed is not None:
@@ -355,9 +370,19 @@ class HilServer:
 
     def _exchange(self, stop: Callable[[], bool]) -> ActuatorCommands | None:
         """Send this step's sensors and wait for its answer; re-send on a stall."""
+        costs = self.costs
+        clock = time.perf_counter
+        t0 = clock()
+        obs = self.core.observe()  # gusts, navigation error and IMU of this step
+        t1 = clock()
         frame = self._sensor_frame()
-        expected_usec = self.core.observe().time_usec
+        t2 = clock()
+        expected_usec = obs.time_usec
         self.link.send_bytes(frame)
+        t3 = clock()
+        costs.add("gusts+navigation+IMU", t1 - t0)
+        costs.add("MAVLink pack", t2 - t1)
+        costs.add("send", t3 - t2)
         timeout_s = self._stall_timeout_s()
         now = time.perf_counter()
         deadline = now + timeout_s
@@ -367,11 +392,16 @@ class HilServer:
         while not stop():
             self._heartbeat_if_due(now)
             wait = max(0.0, min(deadline, self._next_heartbeat_s) - now)
-            ready, _, _ = select.select([self.link], [], [], min(wait, _POLL_S))
+            t0 = clock()
+            ready = self._waiter.wait(self._readers, min(wait, _POLL_S))
+            t1 = clock()
+            costs.add("waiting for the FCU", t1 - t0)
             if ready:
                 # serve the whole batch: a PARAM_SET read along with the answer must not be lost
                 answer = None
-                for msg in self.link.receive():
+                received = self.link.receive()
+                costs.add("MAVLink parse", clock() - t1)
+                for msg in received:
                     if msg.get_type() != "HIL_ACTUATOR_CONTROLS":
                         self._handle(msg)
                     elif msg.time_usec != expected_usec:

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from sim_bridge.mavlink_codec import parse_datagram
 from sim_bridge.signing import LinkSigning, SigningCounters
 
 LOOPBACK = "127.0.0.1"
@@ -131,6 +132,15 @@ class UdpLink:
             if not signing:
                 self._remember(addr)
             bad_before = counters.rx_bad + counters.signing.rejected
+            fast = None if signing else parse_datagram(data)
+            if fast is not None:
+                # whole, valid, unsigned frames: what pymavlink would give, several times faster
+                counters.rx_messages += len(fast)
+                for msg in fast:
+                    messages.append((msg, addr))
+                    if self.tap_rx is not None:
+                        self.tap_rx(msg.get_msgbuf())
+                continue
             try:
                 parsed = self.mav.parse_buffer(data) or ()
             except mavlink2.MAVError:
@@ -192,8 +202,11 @@ class UdpLink:
         yield from self.peers
 
     def send(self, msg: mavlink2.MAVLink_message) -> None:
-        """Pack ``msg`` with this link's ids and send it to the remote and every peer."""
-        self.send_bytes(msg.pack(self.mav))
+        """Pack ``msg`` with this link's ids and next sequence number and send it to the
+        remote and every peer."""
+        frame = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) & 0xFF  # pymavlink's pack leaves that to send()
+        self.send_bytes(frame)
 
     def send_bytes(self, frame: bytes) -> None:
         """Send an already packed frame (a routed message keeps its original header; on a

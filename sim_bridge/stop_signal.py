@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import os
 import signal
+import time
 from collections.abc import Callable
+
+PARENT_CHECK_S = 0.02  # a launcher's death is noticed within this, plus one poll
 
 
 def stop_on_signals(*, with_parent: bool = True) -> Callable[[], bool]:
@@ -24,7 +27,20 @@ def stop_on_signals(*, with_parent: bool = True) -> Callable[[], bool]:
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
 
+    next_check_s = 0.0
+
     def should_stop() -> bool:
-        return bool(received) or (with_parent and os.getppid() != parent)
+        # called several times per lockstep step: the parent (a system call) is looked at
+        # at most every PARENT_CHECK_S of wall time
+        nonlocal next_check_s
+        if received:
+            return True
+        if not with_parent:
+            return False
+        now = time.monotonic()
+        if now < next_check_s:
+            return False
+        next_check_s = now + PARENT_CHECK_S
+        return os.getppid() != parent
 
     return should_stop

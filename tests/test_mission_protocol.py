@@ -330,6 +330,24 @@ def test_client_ack_during_upload_aborts_it():
     assert server.counters.uploads_aborted == 1
 
 
+def test_a_late_accepted_ack_of_a_download_does_not_end_the_next_upload():
+    """Given a download whose final ACK is overtaken by the next upload's COUNT (a lossy link
+    reorders datagrams), when that ACCEPTED ACK arrives, then the upload goes on."""
+    server = MissionServer()
+    upload(server, mission(2))
+    server.on_request_list(0.0, GCS)
+    server.on_request_int(0.0, GCS, 0)
+    server.on_request_int(0.0, GCS, 1)
+    assert server.on_count(1.0, GCS, 3) == (SendRequestInt(GCS, 0),)
+    assert server.on_ack(1.0, GCS, ACCEPTED) == ()  # the download's, late
+    assert server.uploading
+    new = mission(3)
+    assert server.on_item_int(1.0, GCS, new[0]) == (SendRequestInt(GCS, 1),)
+    server.on_item_int(1.0, GCS, new[1])
+    assert server.on_item_int(1.0, GCS, new[2])[0] == SendAck(GCS, ACCEPTED)
+    assert nan_safe(server.mission) == nan_safe(new)
+
+
 def test_new_count_from_the_same_partner_restarts_the_upload():
     """Given an unfinished upload, when the same GCS sends a new COUNT, then it starts over."""
     server = MissionServer()

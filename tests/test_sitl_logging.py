@@ -96,9 +96,15 @@ def test_every_topic_is_present_at_its_rate(logged_flight) -> None:
     sim_frames = [decode_raw_frame(d) for _, d in by_topic["/mavlink/raw/sim_to_fcu"]]
     lockstep = [f for f in sim_frames if int.from_bytes(f[7:10], "little") in lockstep_ids]
     assert abs(len(lockstep) - 4 * steps) <= 8, (len(lockstep), steps)
-    # controller internals at the control rate while a reference exists (armed, flying)
-    flying = len(by_topic["/fcu/ctrl/ref"])
-    assert flying > 0.5 * steps
+    # controller internals at the control rate while a reference exists (armed, flying):
+    # at (nearly) every step from the first reference to the last, for the 10 s or more the
+    # short mission flies. The time on the ground before MISSION_START is not counted: it is
+    # however many steps the lockstep ran while the ground station uploaded the mission.
+    refs = by_topic["/fcu/ctrl/ref"]
+    flying = len(refs)
+    ref_span_steps = round((refs[-1][0] - refs[0][0]) / NS_PER_S * RATE_HZ) + 1
+    assert flying >= 10.0 * RATE_HZ, flying
+    assert flying >= 0.95 * ref_span_steps, (flying, ref_span_steps)
     for topic in (
         "/fcu/ctrl/xy",
         "/fcu/ctrl/z",

@@ -1,0 +1,207 @@
+"""A fast MAVLink 2 codec for the lockstep hot path, built from pymavlink's own message layouts.
+
+pymavlink packs a frame by building a message object, a header object, two CRC objects and a
+bytearray, and parses a datagram one byte buffer at a time. A lockstep step exchanges four
+frames each way of the HIL link, so that overhead is a large part of a step. This module packs
+and parses the same frames directly with each message's precompiled ``struct.Struct``
+(``unpacker``), its field order and its CRC_EXTRA, taken from the pymavlink dialect (nothing
+is re-declared here), and the compiled CRC pymavlink itself uses (``fastcrc``'s MCRF4XX).
+
+- :func:`pack_frame` gives the bytes pymavlink's ``msg.pack(mav)`` gives (MAVLink 2, trailing
+  zeros of the payload truncated), except that the link's sequence number advances with every
+  frame, as the protocol wants (mavlink-protocol.md: seq counts frames per link).
+- :func:`parse_datagram` returns the same pymavlink message objects ``mav.parse_buffer`` would,
+  but only for a datagram made of whole, unsigned MAVLink 2 frames of known ids with good CRCs;
+  for anything else it returns None and the caller parses with pymavlink, so malformed,
+  signed or MAVLink 1 input is handled exactly as before.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from fastcrc import crc16
+from pymavlink.dialects.v20 import common as mavlink2
+
+_MAGIC_V2 = mavlink2.PROTOCOL_MARKER_V2
+_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys, comp, id lo, hi
+_HEADER_LEN = _HEADER.size
+_CRC = struct.Struct("<H")
+_FRAME_OVERHEAD = _HEADER_LEN + _CRC.size
+_mcrf4xx = crc16.mcrf4xx
+
+
+@dataclass(frozen=True, slots=True)
+class MessageLayout:
+    """How one message id is laid out on the wire (from pymavlink's generated class)."""
+
+    cls: type
+    msg_id: int
+    crc_extra_byte: bytes
+    payload: struct.Struct
+    names_in_wire_order: tuple[str, ...]
+    array_lengths_in_wire_order: tuple[int, ...]  # 0: a scalar or a char string
+    wire_index_of_field: tuple[int, ...]  # for each field in declaration order
+    scalar_only: bool
+    char_fields: tuple[int, ...]  # declaration-order indices of char[] fields
+    declared_names: tuple[str, ...]
+    instance_template: Mapping[str, Any]  # what the class's __init__ sets besides the fields
+
+    @classmethod
+    def of(cls, msg_cls: type) -> MessageLayout:
+        ordered = tuple(msg_cls.ordered_fieldnames)
+        declared = tuple(msg_cls.fieldnames)
+        types = dict(zip(declared, msg_cls.fieldtypes, strict=True))  # declaration order
+        wire_lengths = tuple(  # array_lengths is in wire order
+            0 if types[name] == "char" else length
+            for name, length in zip(ordered, msg_cls.array_lengths, strict=True)
+        )
+        char_fields = tuple(i for i, name in enumerate(declared) if types[name] == "char")
+        layout = cls(
+            cls=msg_cls,
+            msg_id=msg_cls.id,
+            crc_extra_byte=bytes((msg_cls.crc_extra,)),
+            payload=msg_cls.unpacker,
+            names_in_wire_order=ordered,
+            array_lengths_in_wire_order=wire_lengths,
+            wire_index_of_field=tuple(ordered.index(name) for name in declared),
+            scalar_only=not any(wire_lengths),
+            char_fields=char_fields,
+            declared_names=declared,
+            instance_template={},
+        )
+        # one instance built the slow way gives the attributes __init__ sets
+        template = dict(msg_cls(*layout.decode_payload(b"")).__dict__)
+        for name in declared:
+            del template[name]
+        object.__setattr__(layout, "instance_template", template)
+        return layout
+
+    def new_message(self, values: list[Any]) -> mavlink2.MAVLink_message:
+        """The message object ``cls(*values)`` gives, without running its ``__init__`` when
+        that only stores the fields (not for char[] fields: it also decodes them to str)."""
+        if self.char_fields:
+            return self.cls(*values)
+        msg = self.cls.__new__(self.cls)
+        attributes = msg.__dict__
+        attributes.update(self.instance_template)
+        attributes.update(zip(self.declared_names, values))
+        return msg
+
+    def payload_values(self, fields: Mapping[str, Any]) -> list[Any]:
+        """The flat argument list of ``payload.pack`` from field values by name."""
+        if self.scalar_only:
+            return [fields[name] for name in self.names_in_wire_order]
+        values: list[Any] = []
+        for name, length in zip(
+            self.names_in_wire_order, self.array_lengths_in_wire_order, strict=True
+        ):
+            if length:
+                values.extend(fields[name][:length])
+            else:
+                values.append(fields[name])
+        return values
+
+    def decode_payload(self, payload: bytes) -> list[Any]:
+        """Field values in declaration order, as pymavlink's decoder gives them."""
+        size = self.payload.size
+        if len(payload) < size:
+            payload = payload + bytes(size - len(payload))  # MAVLink 2 truncated zeros
+        flat = self.payload.unpack_from(payload)
+        if self.scalar_only:
+            wire = flat
+        else:
+            wire = []
+            i = 0
+            for length in self.array_lengths_in_wire_order:
+                if length:
+                    wire.append(list(flat[i : i + length]))
+                    i += length
+                else:
+                    wire.append(flat[i])
+                    i += 1
+        values = [wire[i] for i in self.wire_index_of_field]
+        for i in self.char_fields:
+            values[i] = values[i].rstrip(b"\x00")
+        return values
+
+
+_LAYOUTS: dict[int, MessageLayout] = {}
+
+
+def layout(msg_id: int) -> MessageLayout | None:
+    """The layout of a message id of the common dialect (built once), None if unknown."""
+    found = _LAYOUTS.get(msg_id)
+    if found is None:
+        msg_cls = mavlink2.mavlink_map.get(msg_id)
+        if msg_cls is None:
+            return None
+        found = _LAYOUTS[msg_id] = MessageLayout.of(msg_cls)
+    return found
+
+
+def layout_of(msg_cls: type) -> MessageLayout:
+    found = layout(msg_cls.id)
+    assert found is not None and found.cls is msg_cls
+    return found
+
+
+def pack_frame(mav: mavlink2.MAVLink, message: MessageLayout, fields: Mapping[str, Any]) -> bytes:
+    """One unsigned MAVLink 2 frame of ``message`` with ``mav``'s ids and next seq number."""
+    payload = message.payload.pack(*message.payload_values(fields))
+    end = len(payload)
+    while end > 1 and payload[end - 1] == 0:  # MAVLink 2 truncates trailing zeros
+        end -= 1
+    if end != len(payload):
+        payload = payload[:end]
+    seq = mav.seq
+    mav.seq = (seq + 1) & 0xFF
+    msg_id = message.msg_id
+    header = _HEADER.pack(
+        _MAGIC_V2, end, 0, 0, seq, mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16
+    )
+    body = header[1:] + payload
+    crc = _mcrf4xx(message.crc_extra_byte, _mcrf4xx(body, 0xFFFF))
+    return header + payload + _CRC.pack(crc)
+
+
+def parse_datagram(data: bytes) -> list[mavlink2.MAVLink_message] | None:
+    """The messages of a datagram of whole, unsigned, known, CRC-valid MAVLink 2 frames, in
+    order; None as soon as anything else is found (the caller then uses pymavlink)."""
+    messages: list[mavlink2.MAVLink_message] = []
+    offset = 0
+    total = len(data)
+    if total == 0:
+        return None  # an empty datagram is a rejected one: the caller counts it
+    while offset < total:
+        if total - offset < _FRAME_OVERHEAD or data[offset] != _MAGIC_V2:
+            return None
+        _, length, incompat, compat, seq, src_sys, src_comp, id_lo, id_hi = _HEADER.unpack_from(
+            data, offset
+        )
+        end = offset + _HEADER_LEN + length + 2
+        if incompat != 0 or end > total:
+            return None  # signed (or unknown flags) or cut short: pymavlink decides
+        msg_id = id_lo | (id_hi << 16)
+        message = layout(msg_id)
+        if message is None:
+            return None
+        body = data[offset + 1 : end - 2]
+        crc = _CRC.unpack_from(data, end - 2)[0]
+        if _mcrf4xx(message.crc_extra_byte, _mcrf4xx(body, 0xFFFF)) != crc:
+            return None
+        payload = body[_HEADER_LEN - 1 :]
+        msg = message.new_message(message.decode_payload(payload))
+        frame = data[offset:end]
+        msg._msgbuf = bytearray(frame)
+        msg._payload = bytearray(payload)
+        msg._crc = crc
+        msg._header = mavlink2.MAVLink_header(
+            msg_id, incompat, compat, length, seq, src_sys, src_comp
+        )
+        messages.append(msg)
+        offset = end
+    return messages
