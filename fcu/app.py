@@ -23,6 +23,7 @@ from fcu.controllers import CONTROLLERS
 from fcu.fcu_node import AUTOPILOT_COMPONENT_ID, FcuLinks, FcuNode
 from fcu.fcu_params import FcuParams, controller_type
 from fcu.flight_log import FlightLog
+from logs.deferred_recorder import DeferredRecorder
 from logs.recorder import Recorder
 from logs.run_metadata import run_metadata
 from sim_bridge.gc_tuning import settle_after_startup
@@ -211,7 +212,8 @@ def open_flight_log(
         + (f"->{link.remote[0]}:{link.remote[1]}" if link.remote else "")
         for name, link in (("gcs", links.gcs), ("api", links.api), ("hil", links.hil))
     }
-    flight_log = FlightLog(recorder, udp_ports=udp)
+    # the writes wait for the FCU's idle moments between steps (logs/deferred_recorder.py)
+    flight_log = FlightLog(DeferredRecorder(recorder), udp_ports=udp)
     flight_log.attach("gust_profile.json", profile.to_json().encode(), "application/json")
     return flight_log
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import re
-import socket
 import sys
 import tempfile
 import time
@@ -40,6 +39,7 @@ from gcs.mission_client import upload_mission
 from gcs.mission_files import load_mission_file
 from sim_bridge.gust_profile import resolve_gust_profile
 from sim_bridge.gusts import GustModel
+from sim_bridge.ports import free_udp_ports
 from sim_bridge.step_costs import parse_line
 
 GUSTS = "S2_moderate"
@@ -88,22 +88,11 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:
     )
 
 
-def _free_ports(count: int) -> list[int]:
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(count)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
-
-
 def lockstep_flight(label: str, log_dir: Path | None) -> LockstepFigure:
     """Fly the survey for FLIGHT_S of flight at ``--speed max``; the processes' own figures."""
     from fcu.cli import build_parser, launch_plan  # the CLI imports this module
 
-    sim, gcs_bind, api_bind, gcs_remote, api_remote = _free_ports(5)
+    sim, gcs_bind, api_bind, gcs_remote, api_remote = free_udp_ports(5)
     argv = [
         "run",
         "--speed=max",
@@ -189,7 +178,7 @@ def components(figure: LockstepFigure, gusts_us: float) -> dict[str, float]:
     return {
         "plant (simulator)": sim.get("plant", 0.0),
         "gusts (in-process model)": gusts_us,
-        "navigation error and IMU (simulator, with gusts)": sim.get("gusts+navigation+IMU", 0.0),
+        "gusts, navigation error and IMU (simulator)": sim.get("gusts+navigation+IMU", 0.0),
         "controller (FCU)": fcu.get("controller", 0.0),
         "navigator and mission (FCU)": fcu.get("navigator", 0.0),
         "MAVLink pack (both)": sim.get("MAVLink pack", 0.0) + fcu.get("MAVLink pack", 0.0),
@@ -289,9 +278,4 @@ def _floor_line(label: str, fig: FloorFigure) -> str:
 
 
 def _floor_json(fig: FloorFigure) -> dict[str, float]:
-    return {
-        "steps": fig.steps,
-        "wall_s": fig.wall_s,
-        "steps_per_s": fig.steps_per_s,
-        "real_time_factor": fig.real_time_factor,
-    }
+    return {**asdict(fig), "steps_per_s": fig.steps_per_s, "real_time_factor": fig.real_time_factor}

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
-from fcu import bench_cli
+from fcu import bench_cli, sweep_cli
+from fcu.campaign import MAX_DRAWS, CampaignError, draw_run, flight_config, load_campaign
 from fcu.controllers import CONTROLLERS
 from fcu.flight_log import FlightLog
 from fcu.fly_report import fly_report, format_fly_report
@@ -64,13 +65,13 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--controller", choices=CONTROLLERS, default="feso")
     sim.add_argument(
         "--gusts",
-        default=DEFAULT_GUSTS,
+        default=None,
         help="gust profile: a JSON file, a bundled name (S1_light, S2_moderate, S3_severe) "
         f"or 'calm' (default {DEFAULT_GUSTS})",
     )
     sim.add_argument(
         "--trajectory",
-        default="figure8",
+        default=None,
         help="'figure8' (the benchmark lemniscate), a bundled name (jezero_survey) or a "
         "mars-trajectory JSON file",
     )
@@ -80,7 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="simulated seconds (default: 60 for figure8, else the trajectory's end)",
     )
-    sim.add_argument("--rate", type=arg_types.positive_float, default=400.0, help="step rate in Hz")
+    sim.add_argument(
+        "--rate", type=arg_types.positive_float, default=None, help="step rate in Hz (400)"
+    )
     sim.add_argument(
         "--seed",
         type=arg_types.seed,
@@ -94,9 +97,24 @@ def build_parser() -> argparse.ArgumentParser:
         "1 cm smooth navigation error",
     )
     sim.add_argument("--report", type=Path, default=None, help="also write the report as JSON")
+    sim.add_argument(
+        "--campaign",
+        default=None,
+        metavar="FILE",
+        help="re-fly run --run N of a sweep campaign (its campaign.json): the draw's wind, "
+        "gusts, seed and model errors replace --gusts, --trajectory, --duration, --rate, --seed",
+    )
+    sim.add_argument(
+        "--run",
+        type=arg_types.whole_number_in(0, MAX_DRAWS - 1, "--run"),
+        default=None,
+        metavar="N",
+        help="the draw index of the campaign run to fly (with --campaign)",
+    )
     add_log_arguments(sim)
     add_run_parser(sub)
     add_fly_parser(sub)
+    sweep_cli.add_sweep_parser(sub)
     bench_cli.add_bench_parser(sub)
     return parser
 
@@ -242,26 +260,60 @@ def format_report(report: SimulationReport) -> str:
     return "\n".join(lines)
 
 
-def run_simulate(args: argparse.Namespace) -> int:
+def simulate_config(args: argparse.Namespace) -> SimulationConfig:
+    """The flight of ``simulate``'s options (a campaign run with ``--campaign``)."""
+    if args.campaign is not None:
+        return campaign_run_config(args)
+    if args.run is not None:
+        raise CliError("--run N needs --campaign FILE")
+    gusts = args.gusts if args.gusts is not None else DEFAULT_GUSTS
+    trajectory_name = args.trajectory if args.trajectory is not None else "figure8"
     try:
-        profile = resolve_gust_profile(args.gusts)
-        trajectory = resolve_trajectory(args.trajectory)
+        profile = resolve_gust_profile(gusts)
+        trajectory = resolve_trajectory(trajectory_name)
     except (GustProfileError, TrajectoryError) as exc:
         raise CliError(str(exc)) from None
-    seed = args.seed if args.seed is not None else (profile.seed or 0)
     duration = args.duration
     if duration is None:
-        duration = 60.0 if args.trajectory == "figure8" else trajectory.duration_s
-    config = SimulationConfig(
+        duration = 60.0 if trajectory_name == "figure8" else trajectory.duration_s
+    return SimulationConfig(
         controller=args.controller,
         trajectory=trajectory,
         gust_profile=profile,
-        gust_profile_name=args.gusts,
+        gust_profile_name=gusts,
         duration_s=duration,
-        rate_hz=args.rate,
-        seed=seed,
+        rate_hz=args.rate if args.rate is not None else 400.0,
+        seed=args.seed if args.seed is not None else (profile.seed or 0),
         robust=args.robust,
     )
+
+
+def campaign_run_config(args: argparse.Namespace) -> SimulationConfig:
+    """Run ``--run`` of ``--campaign`` with ``--controller``, as the sweep flew it."""
+    given = [
+        f"--{name}"
+        for name in ("gusts", "trajectory", "duration", "rate", "seed")
+        if getattr(args, name) is not None
+    ] + (["--robust"] if args.robust else [])
+    if given:
+        raise CliError(f"--campaign sets the flight: {', '.join(given)} cannot go with it")
+    if args.run is None:
+        raise CliError("--campaign FILE needs --run N (the draw index of the run)")
+    try:
+        campaign = load_campaign(args.campaign)
+    except CampaignError as exc:
+        raise CliError(str(exc)) from None
+    if args.run >= campaign.draws:
+        raise CliError(f"--run {args.run}: {args.campaign} has draws 0..{campaign.draws - 1} only")
+    try:
+        return flight_config(campaign, draw_run(campaign, args.run), args.controller)
+    except TrajectoryError as exc:
+        raise CliError(str(exc)) from None
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    config = simulate_config(args)
+    profile, seed = config.gust_profile, config.seed
     flight_log = None
     log_path = None
     if not args.no_log:
@@ -273,6 +325,11 @@ def run_simulate(args: argparse.Namespace) -> int:
         if flight_log is not None:
             flight_log.close()
     print(format_report(report))
+    if config.mass_scale != 1.0 or config.damping_scale != 1.0 or config.nav_sigma_m != 0.0:
+        print(
+            f"  model errors      mass x{config.mass_scale:.4f}, rotor damping"
+            f" x{config.damping_scale:.4f}, navigation {1e3 * config.nav_sigma_m:.2f} mm sigma"
+        )
     if log_path is not None:
         print(f"  log               {log_path}")
     if args.report is not None:
@@ -300,6 +357,9 @@ def open_simulate_log(path: Path, config: SimulationConfig, profile: GustProfile
         "gusts": config.gust_profile_name,
         "robust": str(config.robust).lower(),
         "duration_s": f"{config.duration_s:g}",
+        "mass_scale": repr(config.mass_scale),
+        "damping_scale": repr(config.damping_scale),
+        "nav_sigma_m": repr(config.nav_sigma_m),
     }
     try:
         recorder = Recorder(path, metadata=run_metadata(run))
@@ -482,6 +542,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return run_sitl_command(args)
         if args.command == "fly":
             return run_fly(args)
+        if args.command == "sweep":
+            return sweep_cli.run_sweep(args)
         if args.command == "bench":
             return bench_cli.run_bench(args)
     except CliError as exc:

@@ -52,7 +52,7 @@ from fcu.mission_protocol import (
 )
 from fcu.nav_params import NavParams
 from fcu.navigator import CurrentChanged, ItemReached, Navigator, NavigatorOutput, StatusText
-from fcu.telemetry_messages import TelemetrySnapshot, build
+from fcu.telemetry_messages import TelemetrySnapshot, build_message
 from fcu.telemetry_streams import StreamScheduler
 from sim_bridge import hil_codec
 from sim_bridge.geodesy import LocalTangentPlane
@@ -162,6 +162,7 @@ class FcuNode:
         self.counters = FcuCounters()
         self.costs = StepCosts()  # wall time per section of the loop, printed at exit
         self._pending_truth: list[mavlink2.MAVLink_message] = []  # logged after the answer
+        self._reported_landed_state = mavlink2.MAV_LANDED_STATE_ON_GROUND
         self.gcs_watch = LinkWatch(fcu_params.gcs_timeout_s)
         self.sim_watch = LinkWatch(fcu_params.sim_timeout_s)
         self.nav: VehicleState | None = None
@@ -330,8 +331,7 @@ class FcuNode:
                 mavlink2.MAVLink_message_interval_message(wanted, self.streams.interval_us(wanted))
             )
         else:
-            name, fields = build(message_id, self.snapshot())
-            link.send(getattr(mavlink2, f"MAVLink_{name.lower()}_message")(**fields))
+            link.send(build_message(message_id, self.snapshot()))
 
     # ---- the loop -----------------------------------------------------------------------
 
@@ -342,9 +342,11 @@ class FcuNode:
         waiter = SpinWait()  # at --speed max the simulator's next step comes within 0.2 ms
         costs = self.costs
         clock = time.perf_counter
+        log = self.flight_log
+        idle = self._log_work if log is not None and hasattr(log.recorder, "drain_some") else None
         while not stop():
             now = clock()
-            ready = waiter.wait(links, self._wait_s(now))
+            ready = waiter.wait(links, self._wait_s(now), idle)
             t0 = clock()
             costs.add("waiting", t0 - now)
             for link in ready:
@@ -363,6 +365,21 @@ class FcuNode:
             self.housekeeping(t0)
             costs.add("telemetry", clock() - t0)
         return self.counters
+
+    def _log_work(self) -> bool:
+        """Some of the log's queued writes, done while waiting for the next frame (the time is
+        counted as logging, not waiting); True while more are queued."""
+        assert self.flight_log is not None
+        t0 = time.perf_counter()
+        try:
+            more = self.flight_log.recorder.drain_some()
+        except Exception as exc:  # a full disk must not take the vehicle down
+            self._internal_error("log write", exc)
+            more = False
+        spent = time.perf_counter() - t0
+        self.costs.add("logging", spent)
+        self.costs.add("waiting", -spent)
+        return more
 
     def _internal_error(self, kind: str, exc: Exception) -> None:
         """Count and report a failure (with its traceback on stderr); the FCU goes on."""
@@ -520,6 +537,12 @@ class FcuNode:
         self._pending_truth.clear()
 
     def _navigator_events(self, nav_out: NavigatorOutput) -> None:
+        if nav_out.landed_state != self._reported_landed_state:
+            # on change as well as at its stream rate: at --speed max a whole take-off can
+            # fit between two 1 Hz (wall clock) samples, and a GCS would never see IN_AIR
+            self._reported_landed_state = nav_out.landed_state
+            extended = mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
+            self.send_ground(build_message(extended, self.snapshot()))
         for event in nav_out.events:
             if isinstance(event, ItemReached):
                 self.send_ground(mavlink2.MAVLink_mission_item_reached_message(event.seq))
@@ -761,8 +784,7 @@ class FcuNode:
         if due:
             snap = self.snapshot()
             for message_id in due:
-                name, fields = build(message_id, snap)
-                self.send_ground(getattr(mavlink2, f"MAVLink_{name.lower()}_message")(**fields))
+                self.send_ground(build_message(message_id, snap))
         if now >= self._next_mission_current_s:
             self._next_mission_current_s = now + MISSION_CURRENT_PERIOD_S
             self._send_mission_current()

@@ -27,7 +27,7 @@ from sim_bridge.actuators import ActuatorCommands, clamp_commands
 from sim_bridge.dynamics import CoaxialPlant, trimmed_hover
 from sim_bridge.gust_profile import GustProfile
 from sim_bridge.gusts import GustModel, WindSample
-from sim_bridge.navigation import NavigationError
+from sim_bridge.navigation import ROBUST_BANDWIDTH_RAD_S, NavigationError
 from sim_bridge.sim_core import USEC_PER_S
 from sim_bridge.state import VehicleState
 from sim_bridge.truth_record import TruthSample
@@ -48,6 +48,21 @@ class SimulationConfig:
     rate_hz: float = 400.0
     seed: int = 0
     robust: bool = False
+    # model errors of a Monte Carlo draw (``mars-sitl sweep``); the defaults are the nominal
+    # plant and ideal navigation, and leave the flight unchanged bit for bit
+    mass_scale: float = 1.0  # true mass / nominal mass (the controller keeps the nominal)
+    damping_scale: float = 1.0  # true / nominal roll, pitch and yaw rate damping
+    nav_sigma_m: float = 0.0  # smooth navigation error per axis (not with ``robust``)
+
+    def __post_init__(self) -> None:
+        if self.robust and self.nav_sigma_m != 0.0:
+            raise ValueError("nav_sigma_m cannot be combined with the robust case's own error")
+        for name in ("mass_scale", "damping_scale", "nav_sigma_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value}")
+        if self.mass_scale == 0.0:
+            raise ValueError("mass_scale must be > 0")
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,6 +107,30 @@ def robust_plant(vehicle: VehicleParams) -> VehicleParams:
         damping_pitch_per_s=vehicle.damping_pitch_per_s * s,
         damping_yaw_per_s=vehicle.damping_yaw_per_s * s,
     )
+
+
+def model_error_plant(
+    vehicle: VehicleParams, mass_scale: float, damping_scale: float
+) -> VehicleParams:
+    """``vehicle`` with its mass and rotational damping scaled; unchanged at scales of 1."""
+    if mass_scale == 1.0 and damping_scale == 1.0:
+        return vehicle
+    s = damping_scale
+    return dataclasses.replace(
+        vehicle,
+        mass_kg=vehicle.mass_kg * mass_scale,
+        damping_roll_per_s=vehicle.damping_roll_per_s * s,
+        damping_pitch_per_s=vehicle.damping_pitch_per_s * s,
+        damping_yaw_per_s=vehicle.damping_yaw_per_s * s,
+    )
+
+
+def _navigation(config: SimulationConfig, dt: float, rng: np.random.Generator) -> NavigationError:
+    if config.robust:
+        return NavigationError.robust_case(dt, rng)
+    if config.nav_sigma_m > 0.0:
+        return NavigationError(config.nav_sigma_m, ROBUST_BANDWIDTH_RAD_S, 0.0, dt, rng)
+    return NavigationError.ideal()
 
 
 def _record_step(
@@ -140,6 +179,7 @@ def simulate(
     steps = round(config.duration_s * config.rate_hz)
     nominal = VehicleParams()
     plant_params = robust_plant(nominal) if config.robust else nominal
+    plant_params = model_error_plant(plant_params, config.mass_scale, config.damping_scale)
     gains = noisy_navigation_gains(FlatGains()) if config.robust else FlatGains()
     rng_gusts, rng_nav = np.random.default_rng(config.seed).spawn(2)
     controller = make_controller(config.controller, nominal, dt, gains)
@@ -152,10 +192,7 @@ def simulate(
     plant = CoaxialPlant(
         plant_params, trimmed_hover(plant_params, ref0.pos_enu_m, ref0.yaw_rad, wind0)
     )
-    if config.robust:
-        navigation = NavigationError.robust_case(dt, rng_nav)
-    else:
-        navigation = NavigationError.ideal()
+    navigation = _navigation(config, dt, rng_nav)
 
     tracking = TrackingAccumulator()
     ctrl_s = 0.0

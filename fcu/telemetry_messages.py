@@ -517,3 +517,9 @@ def builder(message_id: int) -> Builder:
 def build(message_id: int, snapshot: TelemetrySnapshot) -> OutgoingMessage:
     """``(name, fields)`` of message ``message_id`` for ``snapshot`` (KeyError if unknown)."""
     return builder(message_id)(snapshot)
+
+
+def build_message(message_id: int, snapshot: TelemetrySnapshot) -> mavlink2.MAVLink_message:
+    """The pymavlink message :func:`build` describes, ready to send."""
+    name, fields = build(message_id, snapshot)
+    return getattr(mavlink2, f"MAVLink_{name.lower()}_message")(**fields)

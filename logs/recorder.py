@@ -244,6 +244,31 @@ class Recorder:
         """Log ``obj`` as JSON on ``topic``. The schema (a JSON Schema, named ``schema_name``)
         and the channel are registered the first time the topic is used; a schema name shared
         by several topics is registered once."""
+        self.json_bytes(
+            topic,
+            self.encode_json(obj),
+            log_time,
+            schema_name=schema_name,
+            schema=schema,
+            publish_time=publish_time,
+        )
+
+    @staticmethod
+    def encode_json(obj: Mapping[str, Any]) -> bytes:
+        """``obj`` as the JSON bytes :meth:`json` logs."""
+        return orjson.dumps(obj, default=_json_default)
+
+    def json_bytes(
+        self,
+        topic: str,
+        data: bytes,
+        log_time: int,
+        *,
+        schema_name: str,
+        schema: Mapping[str, Any],
+        publish_time: int | None = None,
+    ) -> None:
+        """:meth:`json` of an object already encoded by :meth:`encode_json`."""
         writer = self._writer
         if writer is None:
             raise RecorderClosedError(f"recorder for {self.path} is closed")
@@ -254,7 +279,7 @@ class Recorder:
         writer.add_message(
             channel.id,
             log_time,
-            orjson.dumps(obj, default=_json_default),
+            data,
             log_time if publish_time is None else publish_time,
             sequence,
         )

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import select
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 DEFAULT_SPIN_S = 0.001  # several times a step's compute on either side; bounded waste
@@ -40,14 +40,30 @@ class SpinWait:
         self._spin_mean_s = 0.0
         self.spun_ready = 0  # waits answered while spinning
 
-    def wait(self, readers: Sequence[Any], timeout_s: float) -> list[Any]:
-        """The readers that are readable within ``timeout_s`` (an empty list: none)."""
+    def wait(
+        self,
+        readers: Sequence[Any],
+        timeout_s: float,
+        idle: Callable[[], bool] | None = None,
+    ) -> list[Any]:
+        """The readers that are readable within ``timeout_s`` (an empty list: none).
+
+        ``idle()`` is work that may be done meanwhile, a little at a time: it is called between
+        polls while it returns True (there is more), and until then before blocking."""
         clock = time.perf_counter
         started = clock()
+        poll = select.select
         ready: list[Any] = []
+        if idle is not None:
+            while not ready and idle():
+                ready = poll(readers, (), (), 0.0)[0]
+            if ready:
+                if self._phase_left >= 0:
+                    self._sample(clock() - started)
+                return ready
+            timeout_s = max(0.0, timeout_s - (clock() - started))
         if self.spinning and timeout_s > 0.0:
-            poll = select.select
-            end = started + min(self.spin_s, timeout_s)
+            end = clock() + min(self.spin_s, timeout_s)
             while not ready:
                 ready = poll(readers, (), (), 0.0)[0]
                 if clock() >= end:

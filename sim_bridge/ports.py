@@ -5,6 +5,7 @@ Instance ``i`` shifts every port by ``i``; the API remote is capped at 14549 as 
 
 from __future__ import annotations
 
+import socket
 from dataclasses import dataclass
 
 HIL_BASE_PORT = 4560  # simulator binds 4560+i; the FCU sends to it
@@ -35,3 +36,18 @@ def instance_ports(instance: int) -> VehiclePorts:
         api_bind=API_BIND_BASE + instance,
         api_remote=min(API_REMOTE_BASE + instance, API_REMOTE_MAX),
     )
+
+
+def free_udp_ports(count: int) -> list[int]:
+    """``count`` distinct UDP ports free on 127.0.0.1 right now (the OS picks them): for
+    benchmarks and tests that run beside other SITL instances without colliding."""
+    socks = []
+    try:
+        for _ in range(count):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            socks.append(s)
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()

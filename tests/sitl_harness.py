@@ -12,7 +12,6 @@ from __future__ import annotations
 import contextlib
 import math
 import os
-import socket
 import subprocess
 import sys
 import threading
@@ -27,22 +26,9 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.link import GcsLink, GcsTimeoutError
 from sim_bridge.geodesy import LocalTangentPlane, to_degE7
+from sim_bridge.ports import free_udp_ports
 
 START_TIMEOUT_S = 30.0  # two Python processes importing numpy/scipy on a loaded 2-core machine
-
-
-def free_udp_ports(count: int) -> list[int]:
-    """``count`` distinct UDP ports free on 127.0.0.1 right now (the OS picks them)."""
-    socks = []
-    try:
-        for _ in range(count):
-            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            s.bind(("127.0.0.1", 0))
-            socks.append(s)
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
 
 
 @dataclass

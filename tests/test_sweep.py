@@ -1,0 +1,307 @@
+"""``mars-sitl sweep``: campaigns on a real Dask LocalCluster, real worker processes, no mocks.
+
+One cluster of 2 worker processes serves the whole file (a module fixture); the CLI tests reach
+it with ``--scheduler`` so no second cluster is started. The campaign is 3 controllers x 20
+draws of 2.5 s of figure-eight at 400 Hz: about 0.1 s of CPU per flight, so the 60 flights of
+one campaign take a few seconds on 2 cores and the file stays within its 60 s budget.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from fcu.campaign import CampaignError, draw_run, load_campaign, run_id
+from fcu.cli import main
+from fcu.sweep_cli import SUMMARY_PLOT, write_summary
+from fcu.sweep_results import ROWS_NAME, ResultsFile, RunRow, parse_rows
+from fcu.sweep_runner import dask_client, fly_task, run_campaign, task_spec
+
+pytestmark = pytest.mark.timeout(120)
+
+WORKERS = 2
+DRAWS = 20
+CONTROLLERS = ["feso", "ladrc", "pid"]
+RUNS = DRAWS * len(CONTROLLERS)
+KILL_AFTER_ROWS = 12  # a fifth of the runs: rows exist, and most tasks are still to come
+RESTART_TIMEOUT_S = 60.0  # the nanny restarts the killed worker (imports numpy/scipy again)
+
+
+def campaign_doc(seed: int) -> dict:
+    return {
+        "format": "mars-sweep-campaign",
+        "version": 1,
+        "name": "test_figure8",
+        "trajectory": "figure8",
+        "duration_s": 2.5,
+        "controllers": CONTROLLERS,
+        "draws": DRAWS,
+        "seed": seed,
+        "ranges": {
+            "wind_speed_mps": [0.0, 7.0],
+            "wind_from_deg": [0.0, 360.0],
+            "turbulence_sigma_mps": [0.3, 2.0],
+            "gust_events": [0, 2],
+            "gust_amp_mps": [2.0, 7.0],
+            "gust_length_s": [0.5, 1.5],
+            "mass_scale": [0.95, 1.05],
+            "damping_scale": [0.7, 1.5],
+            "nav_sigma_m": [0.0, 0.01],
+        },
+    }
+
+
+def write_campaign(path: Path, doc: dict) -> Path:
+    path.write_text(json.dumps(doc))
+    return path
+
+
+@pytest.fixture(scope="module")
+def client():
+    with dask_client(WORKERS, None) as c:
+        yield c
+
+
+def fly(campaign_file: Path, out: Path, client, **kwargs) -> tuple[ResultsFile, int]:
+    campaign = load_campaign(campaign_file)
+    with ResultsFile(out, campaign) as results:
+        outcome = run_campaign(campaign, results, client, **kwargs)
+    return results, outcome.submitted
+
+
+def table_of(out: Path) -> str:
+    """The summary table with the results folder's own path taken out (it names the run)."""
+    campaign = load_campaign(out / "campaign.json")
+    rows = parse_rows((out / ROWS_NAME).read_text(), "rows")
+    return write_summary(out, campaign, rows).replace(str(out), "DIR")
+
+
+def run_ids_in_file(out: Path) -> list[str]:
+    return [r.run_id for r in parse_rows((out / ROWS_NAME).read_text(), "rows")]
+
+
+@pytest.fixture(scope="module")
+def first(tmp_path_factory, client) -> Path:
+    """The campaign of seed 7, flown once on the cluster."""
+    root = tmp_path_factory.mktemp("sweep")
+    file = write_campaign(root / "campaign7.json", campaign_doc(7))
+    out = root / "out"
+    wall0 = time.perf_counter()
+    _, submitted = fly(file, out, client)
+    print(f"60-run campaign on {WORKERS} workers: {time.perf_counter() - wall0:.1f} s wall")
+    assert submitted == RUNS
+    return out
+
+
+def test_campaign_writes_every_row_once_with_table_and_plot(first: Path) -> None:
+    ids = run_ids_in_file(first)
+    want = {run_id(i, c) for i in range(DRAWS) for c in CONTROLLERS}
+    assert len(ids) == RUNS and set(ids) == want, f"{len(ids)} rows, missing {want - set(ids)}"
+    table = table_of(first)
+    for c in CONTROLLERS:
+        assert f"| {c} " in table, table
+    assert "mars-sitl simulate --campaign DIR/campaign.json --run" in table
+    png = (first / SUMMARY_PLOT).read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000, f"{len(png)} bytes of PNG"
+    rows = parse_rows((first / ROWS_NAME).read_text(), "rows")
+    assert all(r.status in ("ok", "diverged") for r in rows), [r.reason for r in rows]
+
+
+def test_rerun_skips_every_finished_run(first: Path, client, tmp_path: Path) -> None:
+    before = (first / ROWS_NAME).read_bytes()
+    file = write_campaign(tmp_path / "campaign7.json", campaign_doc(7))
+    _, submitted = fly(file, first, client)
+    assert submitted == 0
+    assert (first / ROWS_NAME).read_bytes() == before
+
+
+def test_killed_worker_loses_no_result_and_same_seed_gives_same_table(
+    first: Path, client, tmp_path: Path
+) -> None:
+    pids = client.run(os.getpid)
+    victim = sorted(pids.values())[0]
+    killed: list[int] = []
+
+    def kill_once(row: RunRow) -> None:
+        if not killed and len(run_ids_in_file(out)) >= KILL_AFTER_ROWS:
+            os.kill(victim, signal.SIGKILL)
+            killed.append(len(run_ids_in_file(out)))
+
+    file = write_campaign(tmp_path / "campaign7.json", campaign_doc(7))
+    out = tmp_path / "out"
+    _, submitted = fly(file, out, client, on_row=kill_once)
+    assert killed, "the worker was never killed: the campaign ended before its 12th row"
+    ids = run_ids_in_file(out)
+    assert submitted == RUNS and len(ids) == RUNS == len(set(ids)), f"{len(ids)} rows"
+    # the disturbance arrived: the victim is gone and the nanny has started a new process
+    client.wait_for_workers(WORKERS, timeout=RESTART_TIMEOUT_S)
+    assert victim not in client.run(os.getpid).values(), f"worker {victim} still alive"
+    assert table_of(out) == table_of(first)
+
+
+def test_different_seed_gives_a_different_table(first: Path, client, tmp_path: Path) -> None:
+    file = write_campaign(tmp_path / "campaign8.json", campaign_doc(8))
+    fly(file, tmp_path / "out", client)
+    assert table_of(tmp_path / "out") != table_of(first)
+
+
+def test_draws_depend_only_on_seed_and_index(tmp_path: Path) -> None:
+    campaign = load_campaign(write_campaign(tmp_path / "c.json", campaign_doc(7)))
+    assert [draw_run(campaign, i) for i in (5, 3)] == [draw_run(campaign, i) for i in (5, 3)]
+    assert draw_run(campaign, 5) != draw_run(campaign, 6)
+    for i in range(DRAWS):
+        d = draw_run(campaign, i)
+        assert 0.95 <= d.mass_scale <= 1.05 and 0.7 <= d.damping_scale <= 1.5, d
+        assert len(d.gusts) <= 2 and all(0.0 <= g.t0_s <= 2.5 for g in d.gusts), d
+
+
+def test_refly_command_reproduces_the_row(first: Path, tmp_path: Path, capsys) -> None:
+    rows = parse_rows((first / ROWS_NAME).read_text(), "rows")
+    row = max((r for r in rows if r.status == "ok"), key=lambda r: r.rmse_m or 0.0)
+    report = tmp_path / "report.json"
+    argv = [*row.refly.split()[1:], "--no-log", f"--report={report}"]
+    assert main(argv) == 0
+    got = json.loads(report.read_text())
+    assert (got["rmse_m"], got["max_error_m"]) == (row.rmse_m, row.max_error_m), row.run_id
+
+
+def test_cli_resumes_a_torn_folder_and_reprints_the_summary(
+    first: Path, client, tmp_path: Path, capsys
+) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "campaign.json").write_text((first / "campaign.json").read_text())
+    # the rows as this folder had written them: their re-fly commands name its campaign.json
+    lines = (first / ROWS_NAME).read_text().replace(str(first), str(out))
+    lines = lines.splitlines(keepends=True)
+    keep = 1 + RUNS - 10  # the header and 50 rows, then half of a row: a killed campaign
+    (out / ROWS_NAME).write_text("".join(lines[:keep]) + lines[keep][: len(lines[keep]) // 2])
+    file = write_campaign(tmp_path / "campaign7.json", campaign_doc(7))
+    address = client.scheduler.address
+    assert main(["sweep", str(file), "--scheduler", address, "--out", str(out)]) == 0
+    printed = capsys.readouterr()
+    assert "60/60 runs done (10 flown now, 50 resumed)" in printed.err, printed.err
+    ids = run_ids_in_file(out)
+    assert len(ids) == RUNS == len(set(ids))
+    assert table_of(out) == table_of(first)
+
+    assert main(["sweep", "--summary", str(out)]) == 0
+    assert "| feso " in capsys.readouterr().out
+
+
+INVALID = {
+    "missing_key": ({"seed": None}, "seed: missing"),
+    "bad_range": ({"ranges": {"mass_scale": [1.1, 0.9]}}, "ranges.mass_scale: low 1.1"),
+    "nan": ("NaN", "seed: must be finite, got nan"),
+    "unknown_controller": ({"controllers": ["feso", "mpc"]}, "controllers[1]: unknown"),
+    "out_of_bounds": ({"ranges": {"wind_speed_mps": [-1, 3]}}, "ranges.wind_speed_mps"),
+}
+
+
+@pytest.mark.parametrize("case", INVALID, ids=list(INVALID))
+def test_invalid_campaign_is_refused_with_a_sentence(case: str, tmp_path: Path, capsys) -> None:
+    change, expect = INVALID[case]
+    doc = campaign_doc(7)
+    if change == "NaN":
+        text = json.dumps(doc).replace('"seed": 7', '"seed": NaN')
+    else:
+        doc.update(change)
+        text = json.dumps({k: v for k, v in doc.items() if v is not None})
+    file = tmp_path / "bad.json"
+    file.write_text(text)
+    assert main(["sweep", str(file), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert str(file) in err and expect in err and "Traceback" not in err, err
+    assert len(err.strip().splitlines()) == 1, err
+    with pytest.raises(CampaignError):
+        load_campaign(file)
+
+
+def test_unreadable_campaign_and_bad_out_are_refused(tmp_path: Path, capsys) -> None:
+    assert main(["sweep", str(tmp_path / "absent.json")]) == 2
+    err = capsys.readouterr().err
+    assert "absent.json: cannot be read" in err, err
+    file = write_campaign(tmp_path / "c.json", campaign_doc(7))
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    assert main(["sweep", str(file), "--out", str(blocker / "sub")]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "a_file" in err and "Traceback" not in err, err
+    other = tmp_path / "other"
+    write_campaign(tmp_path / "c8.json", campaign_doc(8))
+    ResultsFile(other, load_campaign(tmp_path / "c8.json")).close()
+    assert main(["sweep", str(file), "--out", str(other)]) == 2
+    assert "holds the results of another campaign" in capsys.readouterr().err
+    assert main(["sweep", str(file), "--scheduler", "no:such:address"]) == 2
+    assert "--scheduler no:such:address: invalid address" in capsys.readouterr().err
+
+
+HOP_PLAN = {
+    "fileType": "Plan",
+    "version": 1,
+    "groundStation": "mars-sitl",
+    "mission": {
+        "version": 2,
+        "firmwareType": 0,
+        "vehicleType": 3,
+        "plannedHomePosition": [18.4447, 77.4508, 0.0],
+        "items": [
+            {"type": "SimpleItem", "command": cmd, "frame": 6, "autoContinue": True,
+             "doJumpId": i + 1, "params": [0.0, 0.0, 0.0, None, lat, lon, alt]}
+            for i, (cmd, lat, lon, alt) in enumerate(
+                [(22, 18.4447, 77.4508, 2.0), (16, 18.4447, 77.45085, 3.0),
+                 (21, 18.4447, 77.4508, 0.0)]
+            )
+        ],
+    },
+    "geoFence": {"version": 2, "circles": [], "polygons": []},
+    "rallyPoints": {"version": 2, "points": []},
+}  # fmt: skip
+UDP_FLIGHT_BUDGET_S = 45.0  # one hop of ~20 s simulated at --speed max: ~12 s wall when idle
+
+
+def test_udp_transport_flies_real_sitl_and_says_what_it_did_not_apply(
+    client, tmp_path: Path
+) -> None:
+    plan = tmp_path / "hop.plan"
+    plan.write_text(json.dumps(HOP_PLAN))
+    doc = {**campaign_doc(3), "controllers": ["feso"], "draws": 1, "udp_mission": str(plan)}
+    doc["ranges"] = {**doc["ranges"], "wind_speed_mps": [0.0, 2.0], "gust_events": 0}
+    file = write_campaign(tmp_path / "udp.json", doc)
+    wall0 = time.perf_counter()
+    results, submitted = fly(
+        file, tmp_path / "out", client, transport="udp", timeout_s=UDP_FLIGHT_BUDGET_S
+    )
+    wall = time.perf_counter() - wall0
+    (row,) = results.rows
+    assert submitted == 1 and row.transport == "udp"
+    assert row.status == "ok", f"{row.status}: {row.reason} after {wall:.1f} s"
+    # the figures come from the flight's MCAP log (truth against the FCU's reference): a hop
+    # of 5 m in at most 2 m/s of wind is flown within centimetres by FESO
+    assert row.rmse_m is not None and 0.0 < row.rmse_m < 0.2, (row.rmse_m, row.reason)
+    assert row.max_error_m is not None and row.rmse_m <= row.max_error_m < 1.0, row
+    assert "mass_scale, damping_scale, nav_sigma_m not applied" in row.reason, row.reason
+    assert row.refly.startswith(f"mars-sitl fly {plan} --gusts="), row.refly
+    assert Path(row.refly.split("--gusts=")[1].split()[0]).is_file()
+
+
+def test_diverged_and_crashed_flights_are_rows_with_their_reason(client, tmp_path: Path) -> None:
+    # 40 m/s of wind is beyond any controller here: PID is 50 m off the figure-eight in ~5 s
+    doc = {**campaign_doc(5), "controllers": ["pid"], "draws": 1, "duration_s": 10.0}
+    doc["ranges"] = {"wind_speed_mps": 40.0, "turbulence_sigma_mps": 5.0}
+    file = write_campaign(tmp_path / "storm.json", doc)
+    fly(file, tmp_path / "out", client)
+    (row,) = parse_rows((tmp_path / "out" / ROWS_NAME).read_text(), "rows")
+    assert row.status == "diverged" and "divergence bound" in row.reason, row
+    assert table_of(tmp_path / "out").count("| 1    | 0  | 1        | 0      |") == 1
+    # a flight that raises is a failed outcome with the error's sentence, not a lost task
+    campaign = load_campaign(file)
+    broken = dataclasses.replace(draw_run(campaign, 0), mass_scale=-1.0)
+    outcome = fly_task(task_spec(campaign, broken, "feso", "inprocess"))
+    assert outcome["status"] == "failed" and "mass_scale" in outcome["reason"], outcome
