@@ -163,6 +163,7 @@ class FcuNode:
         self.costs = StepCosts()  # wall time per section of the loop, printed at exit
         self._pending_truth: list[mavlink2.MAVLink_message] = []  # logged after the answer
         self._reported_landed_state = mavlink2.MAV_LANDED_STATE_ON_GROUND
+        self._log_error_reported = False
         self.gcs_watch = LinkWatch(fcu_params.gcs_timeout_s)
         self.sim_watch = LinkWatch(fcu_params.sim_timeout_s)
         self.nav: VehicleState | None = None
@@ -370,12 +371,12 @@ class FcuNode:
         """Some of the log's queued writes, done while waiting for the next frame (the time is
         counted as logging, not waiting); True while more are queued."""
         assert self.flight_log is not None
+        recorder = self.flight_log.recorder
         t0 = time.perf_counter()
-        try:
-            more = self.flight_log.recorder.drain_some()
-        except Exception as exc:  # a full disk must not take the vehicle down
-            self._internal_error("log write", exc)
-            more = False
+        more = recorder.drain_some()
+        if recorder.error is not None and not self._log_error_reported:
+            self._log_error_reported = True  # a full disk must not take the vehicle down
+            self.status(mavlink2.MAV_SEVERITY_ERROR, f"log writing stopped: {recorder.error}")
         spent = time.perf_counter() - t0
         self.costs.add("logging", spent)
         self.costs.add("waiting", -spent)
@@ -512,7 +513,6 @@ class FcuNode:
         log = self.flight_log
         if log is not None:
             self._log_truth()
-            log.write_pending()
             if nav is not None and nav_out is not None:
                 log.step(
                     t_s,
@@ -798,7 +798,6 @@ class FcuNode:
         self._failsafes(now)
         if self.flight_log is not None:
             self._log_truth()
-            self.flight_log.write_pending()
             self.flight_log.clock(now, self.counters.stalls)
 
     def _heartbeat_if_due(self, now: float) -> None:

@@ -63,10 +63,6 @@ class FlightLog:
         self._wall0_s = time.monotonic()
         self._mode: tuple[bool, str, int] | None = None
         self._wrote_static_tf = False
-        # Frames and truth are kept until write_pending(): the FCU calls it after it has
-        # answered the simulator, so the writing overlaps the simulator's own step.
-        self._pending_frames: list[tuple[str, dict[str, str], bytes, int]] = []
-        self._pending_truth: list[tuple[int, TruthSample]] = []
 
     def _log_time(self) -> int:
         return topics.log_time_ns(self.time_usec)
@@ -93,24 +89,13 @@ class FlightLog:
         return channel
 
     def frame(self, link: str, frame: bytes, *, received: bool) -> None:
-        """One MAVLink frame, exactly as it crossed ``link`` (written by write_pending);
-        SETUP_SIGNING frames are left out: they carry the signing key."""
+        """One MAVLink frame, exactly as it crossed ``link``; SETUP_SIGNING frames are left
+        out: they carry the signing key. (The FCU's recorder queues the write until the FCU
+        waits for its next step: logs/deferred_recorder.py.)"""
         if frame_message_id(frame) == SETUP_SIGNING_ID:
             return
         topic, meta = self._raw_channel(link, received)
-        self._pending_frames.append((topic, meta, frame, self._log_time()))
-
-    def write_pending(self) -> None:
-        """Write the frames and truth collected since the last call, in arrival order."""
-        if self._pending_frames:
-            raw = self.recorder.raw
-            for topic, meta, frame, log_time in self._pending_frames:
-                raw(topic, frame, log_time, link=meta)
-            self._pending_frames.clear()
-        if self._pending_truth:
-            for time_usec, sample in self._pending_truth:
-                self._write_truth(time_usec, sample)
-            self._pending_truth.clear()
+        self.recorder.raw(topic, frame, self._log_time(), link=meta)
 
     def message(self, msg: mavlink2.MAVLink_message) -> None:
         """A decoded message (received, or sent on a ground link), except the lockstep ones."""
@@ -166,9 +151,8 @@ class FlightLog:
         r.maybe_flush(log_time)
 
     def truth(self, time_usec: int, sample: TruthSample) -> None:
-        """The simulator's ground truth and applied gust for one step (written by
-        write_pending)."""
-        self._pending_truth.append((time_usec, sample))
+        """The simulator's ground truth and applied gust for one step."""
+        self._write_truth(time_usec, sample)
 
     def _write_truth(self, time_usec: int, sample: TruthSample) -> None:
         log_time = topics.log_time_ns(time_usec)
@@ -314,7 +298,6 @@ class FlightLog:
         self.recorder.add_metadata(name, values)
 
     def close(self) -> None:
-        self.write_pending()
         self.recorder.close()
 
 

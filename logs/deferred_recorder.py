@@ -8,7 +8,9 @@ serialised then, a frame or a decoded message is immutable), and its write into 
 queued. :meth:`DeferredRecorder.drain_some` writes a few queued messages; the FCU calls it
 between its polls for the next frame. Nothing is lost or reordered: the queue is first in,
 first out, it is written out completely whenever it grows past ``MAX_QUEUED`` messages, before
-an attachment or metadata record, on :meth:`flush` and on :meth:`close`.
+an attachment or metadata record, on :meth:`flush` and on :meth:`close`. A write that fails (a
+full disk) stops the writing: :attr:`DeferredRecorder.error` says why, later messages are
+counted as dropped, and the caller reports it once instead of failing at every step.
 """
 
 from __future__ import annotations
@@ -30,40 +32,50 @@ class DeferredRecorder:
 
     def __init__(self, recorder: Recorder) -> None:
         self.recorder = recorder
-        self._queue: deque[tuple[Callable[..., Any], tuple[Any, ...], dict[str, Any]]] = deque()
+        self._queue: deque[tuple[Callable[..., Any], tuple[Any, ...]]] = deque()
+        self.error: str | None = None  # why writing stopped (a full disk ...); then all drop
+        self.dropped = 0  # messages not written because of that
 
     @property
     def queued(self) -> int:
         return len(self._queue)
 
-    def _defer(self, write: Callable[..., Any], *args: Any, **kwargs: Any) -> None:
-        self._queue.append((write, args, kwargs))
+    def _defer(self, write: Callable[..., Any], args: tuple[Any, ...]) -> None:
+        if self.error is not None:
+            self.dropped += 1
+            return
+        self._queue.append((write, args))
         if len(self._queue) > MAX_QUEUED:
             self.drain_all()
 
     def drain_some(self, batch: int = DRAIN_BATCH) -> bool:
-        """Write up to ``batch`` queued messages; True if some were written."""
+        """Write up to ``batch`` queued messages; True if more are queued."""
         queue = self._queue
-        if not queue:
-            return False
         for _ in range(min(batch, len(queue))):
-            write, args, kwargs = queue.popleft()
-            write(*args, **kwargs)
-        return True
+            write, args = queue.popleft()
+            try:
+                write(*args)
+            except Exception as exc:  # the flight goes on; the log says where it stopped
+                self._stop(exc)
+                break
+        return bool(queue)
 
     def drain_all(self) -> None:
-        queue = self._queue
-        while queue:
-            write, args, kwargs = queue.popleft()
-            write(*args, **kwargs)
+        while self.drain_some(MAX_QUEUED):
+            pass
+
+    def _stop(self, exc: Exception) -> None:
+        self.error = f"{type(exc).__name__}: {exc}"
+        self.dropped += 1 + len(self._queue)
+        self._queue.clear()
 
     # ---- the Recorder calls -----------------------------------------------------------
 
     def raw(self, topic: str, frame: bytes, log_time: int, *, link: Mapping[str, str]) -> None:
-        self._defer(self.recorder.raw, topic, bytes(frame), log_time, link=link)
+        self._defer(self.recorder.raw, (topic, bytes(frame), log_time, link))
 
     def mavlink(self, msg: Any, log_time: int, *, publish_time: int | None = None) -> None:
-        self._defer(self.recorder.mavlink, msg, log_time, publish_time=publish_time)
+        self._defer(self.recorder.mavlink, (msg, log_time, publish_time))
 
     def json(
         self,
@@ -77,17 +89,11 @@ class DeferredRecorder:
     ) -> None:
         data = self.recorder.encode_json(obj)  # now: the object may change after the call
         self._defer(
-            self.recorder.json_bytes,
-            topic,
-            data,
-            log_time,
-            schema_name=schema_name,
-            schema=schema,
-            publish_time=publish_time,
+            self.recorder.json_bytes, (topic, data, log_time, schema_name, schema, publish_time)
         )
 
     def maybe_flush(self, log_time: int) -> bool:
-        self._defer(self.recorder.maybe_flush, log_time)
+        self._defer(self.recorder.maybe_flush, (log_time,))
         return False
 
     def attach(self, name: str, data: bytes, media_type: str, log_time: int) -> None:

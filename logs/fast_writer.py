@@ -16,7 +16,10 @@ if a new version moved them.
 from __future__ import annotations
 
 import struct
+from itertools import chain
 
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import Writer
 
@@ -24,6 +27,23 @@ _MESSAGE_OPCODE = 0x05
 # opcode u8, record length u64, channel id u16, sequence u32, log_time u64, publish_time u64
 _HEADER = struct.Struct("<BQHIQQ")
 _FIXED_LEN = 2 + 4 + 8 + 8  # the record body before the data
+
+
+class PackedMessageIndex(MessageIndex):
+    """A Message Index record written with one ``struct`` pack instead of two calls per
+    entry: the same bytes as :meth:`MessageIndex.write` (a chunk of a lockstep log indexes
+    thousands of messages, and writing them one by one cost more than compressing it)."""
+
+    def write(self, stream: RecordBuilder) -> None:
+        records = self.records
+        count = len(records)
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write(
+            struct.pack(
+                f"<HI{2 * count}Q", self.channel_id, 16 * count, *chain.from_iterable(records)
+            )
+        )
+        stream.finish_record()
 
 
 class FastWriter(Writer):
@@ -63,7 +83,7 @@ class FastWriter(Writer):
                 builder.message_end_time = log_time
         index = builder.message_indices.get(channel_id)
         if index is None:
-            index = builder.message_indices[channel_id] = MessageIndex(
+            index = builder.message_indices[channel_id] = PackedMessageIndex(
                 channel_id=channel_id, records=[]
             )
         index.records.append((log_time, offset))

@@ -63,9 +63,9 @@ class RecorderClosedError(RecorderError):
 class LogRecorder(Protocol):
     """What a process logs through: a :class:`Recorder` or a :class:`NullRecorder`."""
 
-    def raw(self, topic: str, frame: bytes, log_time: int, *, link: Mapping[str, str]) -> None: ...
+    def raw(self, topic: str, frame: bytes, log_time: int, link: Mapping[str, str]) -> None: ...
 
-    def mavlink(self, msg: Any, log_time: int, *, publish_time: int | None = None) -> None: ...
+    def mavlink(self, msg: Any, log_time: int, publish_time: int | None = None) -> None: ...
 
     def json(
         self,
@@ -194,7 +194,7 @@ class Recorder:
             raise RecorderClosedError(f"recorder for {self.path} is closed")
         return writer
 
-    def raw(self, topic: str, frame: bytes, log_time: int, *, link: Mapping[str, str]) -> None:
+    def raw(self, topic: str, frame: bytes, log_time: int, link: Mapping[str, str]) -> None:
         """Log one exact MAVLink frame on the raw channel ``topic`` (see ``topics.raw_topic``).
 
         ``link`` becomes the channel metadata when the topic is first used (link, src, dst, udp,
@@ -211,7 +211,7 @@ class Recorder:
         self.messages += 1
         self.bytes_raw += len(frame)
 
-    def mavlink(self, msg: Any, log_time: int, *, publish_time: int | None = None) -> None:
+    def mavlink(self, msg: Any, log_time: int, publish_time: int | None = None) -> None:
         """Log a decoded pymavlink message on ``/mavlink/<src sys>/<src comp>/<TYPE>`` as JSON,
         with the schema generated from its class (``mavlink.<TYPE>``)."""
         writer = self._writer
@@ -263,7 +263,6 @@ class Recorder:
         topic: str,
         data: bytes,
         log_time: int,
-        *,
         schema_name: str,
         schema: Mapping[str, Any],
         publish_time: int | None = None,
@@ -441,10 +440,10 @@ class NullRecorder:
     channels = 0
     closed = False
 
-    def raw(self, topic: str, frame: bytes, log_time: int, *, link: Mapping[str, str]) -> None:
+    def raw(self, topic: str, frame: bytes, log_time: int, link: Mapping[str, str]) -> None:
         pass
 
-    def mavlink(self, msg: Any, log_time: int, *, publish_time: int | None = None) -> None:
+    def mavlink(self, msg: Any, log_time: int, publish_time: int | None = None) -> None:
         pass
 
     def json(

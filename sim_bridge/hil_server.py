@@ -145,7 +145,7 @@ class HilServer:
         self._last_step_wall_s = 0.0
         self._liftoff_wall_s: float | None = None
         self.truth_rows: list[tuple[float, ...]] | None = None  # set to a list to record
-        self.send_truth = False  # add SIM_TRUTH to every step's datagram (the run is logged)
+        self.send_truth = False  # send SIM_TRUTH after every step's datagram (the run is logged)
         self.ftp: FtpServer | None = None  # the gust folder, when the process serves one
         self.fcu_lost: str | None = None  # why the loop stopped because the FCU was gone
         self._reported_rejections = RejectionCounts()
@@ -187,7 +187,6 @@ class HilServer:
         obs = self.core.observe()
         mav = self.link.mav
         vehicle = self.core.vehicle
-        truth = self._truth_frame(obs) if self.send_truth else b""
         odometry = pack_frame(mav, _ODOMETRY, hil_codec.odometry_fields(obs.nav, obs.time_usec))
         state = pack_frame(
             mav,
@@ -203,7 +202,7 @@ class HilServer:
             ),
         )
         sensor = pack_frame(mav, _HIL_SENSOR, hil_codec.hil_sensor_fields(obs.imu))
-        return truth + odometry + state + sensor
+        return odometry + state + sensor
 
     def _heartbeat_if_due(self, now_s: float) -> None:
         if now_s < self._next_heartbeat_s:
@@ -383,6 +382,11 @@ class HilServer:
         costs.add("gusts+navigation+IMU", t1 - t0)
         costs.add("MAVLink pack", t2 - t1)
         costs.add("send", t3 - t2)
+        if self.send_truth:
+            # its own datagram, after the step's: packed while the FCU computes its answer,
+            # logged by the FCU after that answer, and not repeated if the step is re-sent
+            self.link.send_bytes(self._truth_frame(obs))
+            costs.add("truth frame", clock() - t3)
         timeout_s = self._stall_timeout_s()
         now = time.perf_counter()
         deadline = now + timeout_s

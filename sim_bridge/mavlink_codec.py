@@ -81,14 +81,17 @@ class MessageLayout:
         return layout
 
     def new_message(self, values: list[Any]) -> mavlink2.MAVLink_message:
-        """The message object ``cls(*values)`` gives, without running its ``__init__`` when
-        that only stores the fields (not for char[] fields: it also decodes them to str)."""
-        if self.char_fields:
-            return self.cls(*values)
+        """The message object ``cls(*values)`` gives, without running its ``__init__`` (which
+        stores the fields, and keeps char[] fields both as bytes and decoded to text)."""
         msg = self.cls.__new__(self.cls)
         attributes = msg.__dict__
         attributes.update(self.instance_template)
         attributes.update(zip(self.declared_names, values))
+        for i in self.char_fields:  # as pymavlink's __init__: the bytes, and the text
+            name = self.declared_names[i]
+            raw = values[i]
+            attributes[f"_{name}_raw"] = raw
+            attributes[name] = raw.split(b"\x00", 1)[0].decode("ascii", errors="replace")
         return msg
 
     def payload_values(self, fields: Mapping[str, Any]) -> list[Any]:
@@ -197,7 +200,7 @@ def parse_datagram(data: bytes) -> list[mavlink2.MAVLink_message] | None:
         msg = message.new_message(message.decode_payload(payload))
         frame = data[offset:end]
         msg._msgbuf = bytearray(frame)
-        msg._payload = bytearray(payload)
+        msg._payload = msg._msgbuf[6:-2]  # sic: what pymavlink's decode keeps
         msg._crc = crc
         msg._header = mavlink2.MAVLink_header(
             msg_id, incompat, compat, length, seq, src_sys, src_comp

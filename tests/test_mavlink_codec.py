@@ -76,6 +76,9 @@ def test_every_message_parses_as_pymavlink_parses(msg_id: int) -> None:
     assert len(got) == len(want) == 5
     for a, b in zip(got, want, strict=True):
         assert type(a) is type(b)
+        # the object built without __init__ has every attribute __init__ gives it
+        attributes = sorted((k, repr(v)) for k, v in vars(a).items() if k != "_header")
+        assert attributes == sorted((k, repr(v)) for k, v in vars(b).items() if k != "_header")
         assert repr(a.to_dict()) == repr(b.to_dict())  # repr: NaN fields compare equal
         assert a.get_msgbuf() == b.get_msgbuf()
         assert (a.get_srcSystem(), a.get_srcComponent(), a.get_seq()) == (

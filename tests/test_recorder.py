@@ -655,3 +655,21 @@ def test_sigkill_loses_at_most_the_last_flush_interval(tmp_path: Path) -> None:
         f"recovered up to step {len(truth) - 1}, the writer reported step {last_step}: "
         f"{lost_s:.3f} s of log time lost, limit 1.5 s"
     )
+
+
+def test_packed_message_index_writes_the_official_bytes() -> None:
+    """The lean index record (logs/fast_writer.py) is byte for byte mcap's own."""
+    import random
+
+    from mcap.data_stream import RecordBuilder
+    from mcap.records import MessageIndex
+
+    from logs.fast_writer import PackedMessageIndex
+
+    rng = random.Random(5)
+    for count in (0, 1, 7, 3000):
+        records = [(rng.randrange(2**64), rng.randrange(2**40)) for _ in range(count)]
+        ours, theirs = RecordBuilder(), RecordBuilder()
+        PackedMessageIndex(channel_id=9, records=records).write(ours)
+        MessageIndex(channel_id=9, records=records).write(theirs)
+        assert ours.end() == theirs.end(), count
