@@ -323,3 +323,27 @@ def mission_item(
     }
     fields.update(params)
     return fields
+
+
+# A short hop: take-off to 2 m at home, 5 m east at 3 m, land at home (~20 s of flight).
+HOP_PLAN = {
+    "fileType": "Plan",
+    "version": 1,
+    "groundStation": "mars-sitl",
+    "mission": {
+        "version": 2,
+        "firmwareType": 0,
+        "vehicleType": 3,
+        "plannedHomePosition": [18.4447, 77.4508, 0.0],
+        "items": [
+            {"type": "SimpleItem", "command": cmd, "frame": 6, "autoContinue": True,
+             "doJumpId": i + 1, "params": [0.0, 0.0, 0.0, None, lat, lon, alt]}
+            for i, (cmd, lat, lon, alt) in enumerate(
+                [(22, 18.4447, 77.4508, 2.0), (16, 18.4447, 77.45085, 3.0),
+                 (21, 18.4447, 77.4508, 0.0)]
+            )
+        ],
+    },
+    "geoFence": {"version": 2, "circles": [], "polygons": []},
+    "rallyPoints": {"version": 2, "points": []},
+}  # fmt: skip

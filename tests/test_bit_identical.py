@@ -34,7 +34,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from sitl_harness import SitlPorts
+from sitl_harness import HOP_PLAN, SitlPorts
 
 from fcu.controllers import CONTROLLERS
 from fcu.simulation import SimulationConfig, simulate
@@ -70,27 +70,6 @@ LOCKSTEP_SEED = 4
 LOCKSTEP_GUSTS = "S2_moderate"
 LOCKSTEP_START_STEP = 400  # MISSION_START between step 400 and 401 (1 s on the ground)
 LOCKSTEP_STEPS = 8000  # 20 s: take-off, one waypoint and most of the way back
-LOCKSTEP_PLAN = {
-    "fileType": "Plan",
-    "version": 1,
-    "groundStation": "mars-sitl",
-    "mission": {
-        "version": 2,
-        "firmwareType": 0,
-        "vehicleType": 3,
-        "plannedHomePosition": [18.4447, 77.4508, 0.0],
-        "items": [
-            {"type": "SimpleItem", "command": cmd, "frame": 6, "autoContinue": True,
-             "doJumpId": i + 1, "params": [0.0, 0.0, 0.0, None, lat, lon, alt]}
-            for i, (cmd, lat, lon, alt) in enumerate(
-                [(22, 18.4447, 77.4508, 2.0), (16, 18.4447, 77.45085, 3.0),
-                 (21, 18.4447, 77.4508, 0.0)]
-            )
-        ],
-    },
-    "geoFence": {"version": 2, "circles": [], "polygons": []},
-    "rallyPoints": {"version": 2, "points": []},
-}  # fmt: skip
 
 
 class FlightDigest:
@@ -147,7 +126,7 @@ def in_process_digest(
 
 
 def _mission_items() -> tuple:
-    return parse_plan(json.dumps(LOCKSTEP_PLAN), "lockstep.plan").items
+    return parse_plan(json.dumps(HOP_PLAN), "hop.plan").items
 
 
 def lockstep_digest(log_path: Path) -> FlightDigest:

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
+from sitl_harness import HOP_PLAN
 
 from fcu.campaign import CampaignError, draw_run, load_campaign, run_id
 from fcu.cli import main
@@ -242,27 +243,6 @@ def test_unreadable_campaign_and_bad_out_are_refused(tmp_path: Path, capsys) -> 
     assert "--scheduler no:such:address: invalid address" in capsys.readouterr().err
 
 
-HOP_PLAN = {
-    "fileType": "Plan",
-    "version": 1,
-    "groundStation": "mars-sitl",
-    "mission": {
-        "version": 2,
-        "firmwareType": 0,
-        "vehicleType": 3,
-        "plannedHomePosition": [18.4447, 77.4508, 0.0],
-        "items": [
-            {"type": "SimpleItem", "command": cmd, "frame": 6, "autoContinue": True,
-             "doJumpId": i + 1, "params": [0.0, 0.0, 0.0, None, lat, lon, alt]}
-            for i, (cmd, lat, lon, alt) in enumerate(
-                [(22, 18.4447, 77.4508, 2.0), (16, 18.4447, 77.45085, 3.0),
-                 (21, 18.4447, 77.4508, 0.0)]
-            )
-        ],
-    },
-    "geoFence": {"version": 2, "circles": [], "polygons": []},
-    "rallyPoints": {"version": 2, "points": []},
-}  # fmt: skip
 UDP_FLIGHT_BUDGET_S = 45.0  # one hop of ~20 s simulated at --speed max: ~12 s wall when idle
 
 
