@@ -112,6 +112,7 @@ def test_sitl_log_gives_finite_centimetre_figures(tmp_path: Path) -> None:
         gcs = GroundStation(sitl)
         try:
             gcs.wait_heartbeat()
+            gcs.wait_armable()
             assert gcs.upload_mission(short_mission()) == mavlink2.MAV_MISSION_ACCEPTED
             assert gcs.command(mavlink2.MAV_CMD_MISSION_START, 0, 2).result == 0
             gcs.wait("HEARTBEAT", lambda m: not m.base_mode & 128, timeout_s=90.0, what="disarmed")

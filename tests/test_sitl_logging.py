@@ -42,6 +42,7 @@ def fly(sitl: Sitl, *, capture: bool = False) -> GroundStation:
     gcs = GroundStation(sitl)
     gcs.capture_frames = capture
     gcs.wait_heartbeat()
+    gcs.wait_armable()
     assert gcs.upload_mission(short_mission()) == mavlink2.MAV_MISSION_ACCEPTED
     assert gcs.command(mavlink2.MAV_CMD_MISSION_START, 0, 2).result == 0
     gcs.wait("HEARTBEAT", lambda m: not m.base_mode & 128, timeout_s=90.0, what="disarmed")
@@ -214,6 +215,7 @@ def test_sigkill_loses_at_most_the_last_1_5_s(tmp_path: Path) -> None:
     gcs = GroundStation(sitl)
     try:
         gcs.wait_heartbeat()
+        gcs.wait_armable()
         assert gcs.upload_mission(short_mission()) == mavlink2.MAV_MISSION_ACCEPTED
         assert gcs.command(mavlink2.MAV_CMD_MISSION_START, 0, 2).result == 0
         # fly ~5 s of simulated time, then kill the FCU (the process writing the log)
