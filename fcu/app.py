@@ -23,7 +23,7 @@ from fcu.controllers import CONTROLLERS
 from fcu.fcu_node import AUTOPILOT_COMPONENT_ID, FcuLinks, FcuNode
 from fcu.fcu_params import FcuParams, controller_type
 from fcu.flight_log import FlightLog
-from logs.deferred_recorder import DeferredRecorder
+from logs.guarded_recorder import GuardedRecorder
 from logs.recorder import Recorder
 from logs.run_metadata import run_metadata
 from sim_bridge.gc_tuning import settle_after_startup
@@ -170,6 +170,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         flush=True,
     )
     print(node.costs.line("fcu", counters.steps), flush=True)
+    print(f"fcu: waiting: {node.waiter.summary()}", flush=True)
     signing = node.signing_summary()
     if signing["signing"] == "on" or counters.signing_changes:
         rejected = sum(link.counters.signing.rejected for link in links.ground())
@@ -212,8 +213,8 @@ def open_flight_log(
         + (f"->{link.remote[0]}:{link.remote[1]}" if link.remote else "")
         for name, link in (("gcs", links.gcs), ("api", links.api), ("hil", links.hil))
     }
-    # the writes wait for the FCU's idle moments between steps (logs/deferred_recorder.py)
-    flight_log = FlightLog(DeferredRecorder(recorder), udp_ports=udp)
+    # a failing write (a full disk) stops the log, not the flight (logs/guarded_recorder.py)
+    flight_log = FlightLog(GuardedRecorder(recorder), udp_ports=udp)
     flight_log.attach("gust_profile.json", profile.to_json().encode(), "application/json")
     return flight_log
 

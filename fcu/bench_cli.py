@@ -54,6 +54,7 @@ TARGETS = {  # issue 7
     "in_process_rtf_min": 30.0,
 }
 _FLIGHT_LINE = re.compile(r"in flight ([\d.]+) s simulated at ([\d.]+)x")
+_WAITING_LINE = re.compile(r"^(fcu|sim_bridge): waiting: (.*)$")
 _WALL_TIMEOUT_S = 300.0
 
 
@@ -68,6 +69,7 @@ class LockstepFigure:
     real_time_factor: float
     sim_costs_us: dict[str, float]
     fcu_costs_us: dict[str, float]
+    waiting: dict[str, str]  # per process: its waits, and how many a spin answered
 
     @property
     def steps_per_s(self) -> float:
@@ -114,6 +116,7 @@ def lockstep_flight(label: str, log_dir: Path | None) -> LockstepFigure:
     ):
         link.wait_vehicle(20.0)
         upload_mission(link, mission.items)
+        link.wait_armable()
         start_mission(link)
         _follow(link, FLIGHT_S)
     lines = sim_child.lines + fcu_child.lines
@@ -121,8 +124,9 @@ def lockstep_flight(label: str, log_dir: Path | None) -> LockstepFigure:
     costs = {who: items for who, _, items in filter(None, map(parse_line, lines))}
     if flight is None or "sim_bridge" not in costs or "fcu" not in costs:
         raise BenchError(f"{label}: the processes printed no speed figures: {lines[-6:]}")
+    waiting = {m[1]: m[2] for m in map(_WAITING_LINE.match, lines) if m}
     return LockstepFigure(
-        label, float(flight[1]), float(flight[2]), costs["sim_bridge"], costs["fcu"]
+        label, float(flight[1]), float(flight[2]), costs["sim_bridge"], costs["fcu"], waiting
     )
 
 
@@ -182,6 +186,9 @@ def components(figure: LockstepFigure, gusts_us: float) -> dict[str, float]:
         "controller (FCU)": fcu.get("controller", 0.0),
         "navigator and mission (FCU)": fcu.get("navigator", 0.0),
         "MAVLink pack (both)": sim.get("MAVLink pack", 0.0) + fcu.get("MAVLink pack", 0.0),
+        "ground truth frames, packed and sent after the step's (simulator)": sim.get(
+            "ground truth", 0.0
+        ),
         "MAVLink parse (both)": sim.get("MAVLink parse", 0.0) + fcu.get("MAVLink parse", 0.0),
         "UDP send (both)": sim.get("send", 0.0) + fcu.get("send", 0.0),
         "routing and telemetry (FCU)": fcu.get("routing", 0.0) + fcu.get("telemetry", 0.0),
@@ -215,6 +222,8 @@ def run_bench(args: argparse.Namespace) -> int:
                 f"  {fig.real_time_factor / floor_rtf:6.0%} of the floor"
                 f"  ({fig.flight_s:.1f} s of flight)"
             )
+            for who, text in sorted(fig.waiting.items()):
+                say(f"  {who} waiting: {text}")
         fast = in_process()
         say(
             f"in-process runner (feso)  {fast.real_time_factor * RATE_HZ:8.0f} steps/s"

@@ -82,6 +82,9 @@ CAPABILITIES = (
 )
 _HIL_ACTUATOR_CONTROLS = layout_of(mavlink2.MAVLink_hil_actuator_controls_message)
 _POLL_S = 0.005  # longest select(): telemetry (50 Hz streams) is then at most 5 ms late
+# Telemetry, mission-protocol timeouts and failsafes run at most this often (wall time), as
+# PX4's MAVLink module does; at --speed max the loop itself turns several times as fast.
+HOUSEKEEPING_PERIOD_S = 0.001
 # Messages of the lockstep exchange: never forwarded to a GCS (ARCHITECTURE.md routing).
 _HIL_MESSAGES = frozenset(
     {"HIL_SENSOR", "HIL_STATE_QUATERNION", "ODOMETRY", "HIL_GPS", "DEBUG_FLOAT_ARRAY"}
@@ -161,8 +164,13 @@ class FcuNode:
         self.router = Router()
         self.counters = FcuCounters()
         self.costs = StepCosts()  # wall time per section of the loop, printed at exit
+        self.waiter = SpinWait()  # at --speed max the simulator's next step comes within 0.2 ms
         self._pending_truth: list[mavlink2.MAVLink_message] = []  # logged after the answer
+        # the lockstep link's frames (received, sent), collected as they cross it and logged
+        # after the step's answer has gone out
+        self._hil_frames: tuple[list[bytes], list[bytes]] = ([], [])
         self._reported_landed_state = mavlink2.MAV_LANDED_STATE_ON_GROUND
+        self._sys_status_due = False  # SYS_STATUS out of its 1 Hz turn (the health changed)
         self._log_error_reported = False
         self.gcs_watch = LinkWatch(fcu_params.gcs_timeout_s)
         self.sim_watch = LinkWatch(fcu_params.sim_timeout_s)
@@ -185,8 +193,11 @@ class FcuNode:
         if flight_log is not None:
             self.loop.tracing = True
             for link in links.all():
-                link.tap_rx = self._tap(flight_log, link.name, received=True)
-                link.tap_tx = self._tap(flight_log, link.name, received=False)
+                if link is links.hil:
+                    link.tap_rx, link.tap_tx = (frames.append for frames in self._hil_frames)
+                else:
+                    link.tap_rx = self._tap(flight_log, link.name, received=True)
+                    link.tap_tx = self._tap(flight_log, link.name, received=False)
 
     @staticmethod
     def _tap(flight_log: FlightLog, link: str, *, received: bool) -> Callable[[bytes], None]:
@@ -340,18 +351,20 @@ class FcuNode:
         """Serve until ``stop()`` is true (checked at least every 50 ms)."""
         links = self.links.all()
         hil = self.links.hil
-        waiter = SpinWait()  # at --speed max the simulator's next step comes within 0.2 ms
+        waiter = self.waiter
         costs = self.costs
         clock = time.perf_counter
         log = self.flight_log
-        idle = self._log_work if log is not None and hasattr(log.recorder, "drain_some") else None
+        next_housekeeping_s = clock()
         while not stop():
             now = clock()
-            ready = waiter.wait(links, self._wait_s(now), idle)
+            ready = waiter.wait(links, self._wait_s(now))
             t0 = clock()
             costs.add("waiting", t0 - now)
             for link in ready:
-                for msg in link.receive():
+                # one lockstep datagram at a time: a step is answered before the ground truth
+                # that follows it is read
+                for msg in link.receive(1 if link is hil else None):
                     try:
                         self.dispatch(link, msg)
                     except Exception as exc:  # a bug must not take the vehicle down
@@ -363,24 +376,33 @@ class FcuNode:
                 self._control_step(self._pending_usec)
                 self._pending_usec = None
             t0 = clock()
-            self.housekeeping(t0)
-            costs.add("telemetry", clock() - t0)
+            if t0 >= next_housekeeping_s:
+                next_housekeeping_s = t0 + HOUSEKEEPING_PERIOD_S
+                self.housekeeping(t0)
+                t1 = clock()
+                costs.add("telemetry", t1 - t0)
+                t0 = t1
+            if log is not None and (self._hil_frames[0] or self._hil_frames[1]):
+                self._log_hil_frames()
+                costs.add("logging", clock() - t0)
         return self.counters
 
-    def _log_work(self) -> bool:
-        """Some of the log's queued writes, done while waiting for the next frame (the time is
-        counted as logging, not waiting); True while more are queued."""
+    def _log_hil_frames(self) -> None:
+        """The lockstep link's frames collected since the last call, into the log."""
         assert self.flight_log is not None
-        recorder = self.flight_log.recorder
-        t0 = time.perf_counter()
-        more = recorder.drain_some()
-        if recorder.error is not None and not self._log_error_reported:
-            self._log_error_reported = True  # a full disk must not take the vehicle down
-            self.status(mavlink2.MAV_SEVERITY_ERROR, f"log writing stopped: {recorder.error}")
-        spent = time.perf_counter() - t0
-        self.costs.add("logging", spent)
-        self.costs.add("waiting", -spent)
-        return more
+        received, sent = self._hil_frames
+        self.flight_log.frames("hil", received, received=True)
+        self.flight_log.frames("hil", sent, received=False)
+        received.clear()
+        sent.clear()
+
+    def _report_log_failure(self) -> None:
+        """Once: the log stopped writing (a full disk); the vehicle flies on."""
+        log = self.flight_log
+        error = getattr(log.recorder, "error", None) if log is not None else None
+        if error is not None and not self._log_error_reported:
+            self._log_error_reported = True
+            self.status(mavlink2.MAV_SEVERITY_ERROR, f"log writing stopped: {error}")
 
     def _internal_error(self, kind: str, exc: Exception) -> None:
         """Count and report a failure (with its traceback on stderr); the FCU goes on."""
@@ -448,6 +470,8 @@ class FcuNode:
             if not all(map(math.isfinite, nav.to_vector())):
                 self.counters.rejected_nav += 1
                 return
+            if self.nav is None:
+                self._sys_status_due = True  # the pre-arm checks can pass from now on
             self.nav = nav
         elif kind == "HIL_SENSOR":
             if self._stepped_usec is None:
@@ -455,6 +479,7 @@ class FcuNode:
             now = time.perf_counter()
             if self.sim_watch.seen(now):
                 self.status(mavlink2.MAV_SEVERITY_NOTICE, "simulator data regained")
+                self._sys_status_due = True
             if msg.time_usec == self._stepped_usec:
                 # the simulator re-sent a step: our answer was lost or late; answer again
                 self.counters.stalls += 1
@@ -512,6 +537,7 @@ class FcuNode:
         self.counters.steps += 1
         log = self.flight_log
         if log is not None:
+            self._log_hil_frames()
             self._log_truth()
             if nav is not None and nav_out is not None:
                 log.step(
@@ -780,6 +806,11 @@ class FcuNode:
 
     def housekeeping(self, now: float) -> None:
         self._heartbeat_if_due(now)
+        if self._sys_status_due:
+            # on change as well as at 1 Hz: a ground station waiting for the pre-arm health
+            # bit before arming (QGroundControl, MAVSDK, mars-gcs fly) need not wait a second
+            self._sys_status_due = False
+            self.send_ground(build_message(mavlink2.MAVLINK_MSG_ID_SYS_STATUS, self.snapshot()))
         due = self.streams.due(now)
         if due:
             snap = self.snapshot()
@@ -795,6 +826,7 @@ class FcuNode:
                 self._send_mission_current()
         self._send_mission(self.missions.tick(now), None)
         self._report_signing(now)
+        self._report_log_failure()
         self._failsafes(now)
         if self.flight_log is not None:
             self._log_truth()

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -21,7 +22,7 @@ from fcu.flat_controller import FlatController
 from fcu.reference import FlatReference
 from logs import foxglove_schemas as fox
 from logs import topics
-from logs.recorder import Recorder
+from logs.recorder import LogChannel, Recorder
 from sim_bridge.frames import enu_to_ned, quat_enu_flu_to_ned_frd, quat_from_euler_zyx
 from sim_bridge.signing import SETUP_SIGNING_ID, frame_message_id
 from sim_bridge.state import VehicleState
@@ -55,7 +56,9 @@ class FlightLog:
     def __init__(self, recorder: Recorder, *, udp_ports: Mapping[str, str]) -> None:
         self.recorder = recorder
         self._udp = dict(udp_ports)
-        self._raw_topics: dict[tuple[str, bool], tuple[str, dict[str, str]]] = {}
+        self._raw_channels: dict[tuple[str, bool], LogChannel] = {}
+        self._json_channels: dict[str, LogChannel] = {}  # the topics written at every step
+        self._encode = Recorder.encode_json
         self.time_usec = 0
         self._next_tf_usec = 0
         self._next_truth_tf_usec = 0
@@ -69,9 +72,9 @@ class FlightLog:
 
     # ---- MAVLink ------------------------------------------------------------------------
 
-    def _raw_channel(self, link: str, received: bool) -> tuple[str, dict[str, str]]:
+    def _raw_channel(self, link: str, received: bool) -> LogChannel:
         key = (link, received)
-        channel = self._raw_topics.get(key)
+        channel = self._raw_channels.get(key)
         if channel is None:
             far, fcu = _LINK_ENDS[link]
             src, dst = (far, fcu) if received else (fcu, far)
@@ -84,18 +87,30 @@ class FlightLog:
                 "dialect": "common",
                 "recorded_by": "fcu",
             }
-            channel = (topics.raw_topic(src, dst), meta)
-            self._raw_topics[key] = channel
+            channel = self.recorder.raw_channel(topics.raw_topic(src, dst), meta)
+            self._raw_channels[key] = channel
+        return channel
+
+    def _json_channel(self, topic: str, schema_name: str, schema: Mapping[str, Any]) -> LogChannel:
+        channel = self._json_channels.get(topic)
+        if channel is None:
+            channel = self.recorder.json_channel(topic, schema_name, schema)
+            self._json_channels[topic] = channel
         return channel
 
     def frame(self, link: str, frame: bytes, *, received: bool) -> None:
         """One MAVLink frame, exactly as it crossed ``link``; SETUP_SIGNING frames are left
-        out: they carry the signing key. (The FCU's recorder queues the write until the FCU
-        waits for its next step: logs/deferred_recorder.py.)"""
-        if frame_message_id(frame) == SETUP_SIGNING_ID:
-            return
-        topic, meta = self._raw_channel(link, received)
-        self.recorder.raw(topic, frame, self._log_time(), link=meta)
+        out: they carry the signing key."""
+        self.frames(link, (frame,), received=received)
+
+    def frames(self, link: str, frames: Iterable[bytes], *, received: bool) -> None:
+        """:meth:`frame` of several frames that crossed ``link`` in the same direction."""
+        channel = self._raw_channel(link, received)
+        log_time = self._log_time()
+        write_raw = self.recorder.write_raw
+        for frame in frames:
+            if frame_message_id(frame) != SETUP_SIGNING_ID:
+                write_raw(channel, log_time, frame)
 
     def message(self, msg: mavlink2.MAVLink_message) -> None:
         """A decoded message (received, or sent on a ground link), except the lockstep ones."""
@@ -120,14 +135,13 @@ class FlightLog:
         self.time_usec = time_usec
         log_time = self._log_time()
         r = self.recorder
+        write, encode, channel = r.write, self._encode, self._json_channel
         control = out.control
         if reference is not None and control is not None:
-            r.json(
-                "/fcu/ctrl/ref",
-                rec.reference_record(t_s, time_usec, reference),
+            write(
+                channel("/fcu/ctrl/ref", "mars.fcu.Reference", rec.REFERENCE_SCHEMA),
                 log_time,
-                schema_name="mars.fcu.Reference",
-                schema=rec.REFERENCE_SCHEMA,
+                encode(rec.reference_record(t_s, time_usec, reference)),
             )
             flat = controller if isinstance(controller, FlatController) else None
             trace = flat.trace if flat is not None else None
@@ -135,15 +149,17 @@ class FlightLog:
                 t_s, time_usec, controller_name, nav, control, out.commands, trace
             )
             for topic, record, schema in zip(_LOOP_TOPICS, records, _LOOP_SCHEMAS):
-                r.json(topic, record, log_time, schema_name=schema["title"], schema=schema)
+                write(channel(topic, schema["title"], schema), log_time, encode(record))
             if flat is not None:
                 for axis, record in rec.observer_records(t_s, time_usec, flat, control).items():
-                    r.json(
-                        topics.TOPIC_FESO_PREFIX + axis,
-                        record,
+                    write(
+                        channel(
+                            topics.TOPIC_FESO_PREFIX + axis,
+                            "mars.fcu.Observer",
+                            rec.OBSERVER_SCHEMA,
+                        ),
                         log_time,
-                        schema_name="mars.fcu.Observer",
-                        schema=rec.OBSERVER_SCHEMA,
+                        encode(record),
                     )
         if time_usec >= self._next_tf_usec:
             self._next_tf_usec = time_usec + TF_PERIOD_USEC
@@ -157,16 +173,13 @@ class FlightLog:
     def _write_truth(self, time_usec: int, sample: TruthSample) -> None:
         log_time = topics.log_time_ns(time_usec)
         truth, gust = rec.truth_records(time_usec, sample)
-        self.recorder.json(
-            topics.TOPIC_TRUTH,
-            truth,
+        write, encode, channel = self.recorder.write, self._encode, self._json_channel
+        write(
+            channel(topics.TOPIC_TRUTH, "mars.sim.TruthState", rec.TRUTH_SCHEMA),
             log_time,
-            schema_name="mars.sim.TruthState",
-            schema=rec.TRUTH_SCHEMA,
+            encode(truth),
         )
-        self.recorder.json(
-            topics.TOPIC_GUST, gust, log_time, schema_name="mars.sim.Gust", schema=rec.GUST_SCHEMA
-        )
+        write(channel(topics.TOPIC_GUST, "mars.sim.Gust", rec.GUST_SCHEMA), log_time, encode(gust))
         if time_usec >= self._next_truth_tf_usec:
             self._next_truth_tf_usec = time_usec + TF_PERIOD_USEC
             self._transform(fox.FRAME_BASE_FRD, topics.TOPIC_POSE_TRUTH, sample.state, time_usec)

@@ -164,6 +164,7 @@ def fly_mission(
     upload_mission(link, mission.items, progress=_progress(say, "mission upload"))
     say(f"mission uploaded: {len(mission.items)} items")
     watch = _FlightWatch(total=total, reached=[], last_heard_s=time.monotonic())
+    link.wait_armable()
     start_mission(link)
     say("mission started")
     deadline = start + timeout_s

@@ -242,6 +242,22 @@ class GcsLink:
             f"({self.view.received} messages received); is mars-sitl running?"
         )
 
+    def wait_armable(self, timeout_s: float = 10.0) -> Message:
+        """SYS_STATUS with the pre-arm health bit set, as QGroundControl and MAVSDK wait for
+        before arming: the vehicle has the simulator's data. A ground station that arms on
+        the FCU's first heartbeat can beat the simulator's first step and be refused. A
+        SYS_STATUS already heard that says so is enough (it comes at 1 Hz)."""
+        prearm = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+        latest = self.view.latest.get("SYS_STATUS")
+        if latest is not None and latest.onboard_control_sensors_health & prearm:
+            return latest
+        return self.wait(
+            "SYS_STATUS",
+            lambda m: bool(m.onboard_control_sensors_health & prearm),
+            timeout_s=timeout_s,
+            what="the pre-arm checks passing",
+        )
+
     def wait_component(self, component: int, timeout_s: float = 10.0) -> Message:
         """A heartbeat of ``component`` of the vehicle (the simulator is 25, forwarded by the
         FCU): until the FCU has heard it, messages addressed to it cannot be routed."""

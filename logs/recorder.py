@@ -40,6 +40,7 @@ from logs.topics import (
 
 __all__ = [
     "LIBRARY",
+    "LogChannel",
     "LogRecorder",
     "NullRecorder",
     "Recorder",
@@ -78,6 +79,18 @@ class LogRecorder(Protocol):
         publish_time: int | None = None,
     ) -> None: ...
 
+    def raw_channel(self, topic: str, link: Mapping[str, str]) -> LogChannel: ...
+
+    def json_channel(
+        self, topic: str, schema_name: str, schema: Mapping[str, Any]
+    ) -> LogChannel: ...
+
+    def write(
+        self, channel: LogChannel, log_time: int, data: bytes, publish_time: int | None = None
+    ) -> None: ...
+
+    def write_raw(self, channel: LogChannel, log_time: int, frame: bytes) -> None: ...
+
     def attach(self, name: str, data: bytes, media_type: str, log_time: int) -> None: ...
 
     def add_metadata(self, name: str, values: Mapping[str, str]) -> None: ...
@@ -87,8 +100,9 @@ class LogRecorder(Protocol):
     def close(self) -> None: ...
 
 
-class _Channel:
-    """A registered channel and its running sequence number."""
+class LogChannel:
+    """A registered channel and its running sequence number (what :meth:`Recorder.write`
+    takes: a caller logging one topic at every step looks it up once)."""
 
     __slots__ = ("id", "sequence")
 
@@ -161,8 +175,8 @@ class Recorder:
         self.flushes = 0
         self.channels = 0
 
-        self._channels: dict[str, _Channel] = {}  # raw and JSON channels by topic
-        self._mavlink_channels: dict[tuple[int, int, type], _Channel] = {}
+        self._channels: dict[str, LogChannel] = {}  # raw and JSON channels by topic
+        self._mavlink_channels: dict[tuple[int, int, type], LogChannel] = {}
         self._mavlink_topics: set[str] = set()
         self._json_schema_ids: dict[str, tuple[int, bytes]] = {}  # name -> (id, schema data)
         self._mavlink_schema_ids: dict[type, int] = {}
@@ -200,36 +214,47 @@ class Recorder:
         ``link`` becomes the channel metadata when the topic is first used (link, src, dst, udp,
         mavlink, dialect, recorded_by); later values for the same topic are not compared.
         """
+        self.write_raw(self.raw_channel(topic, link), log_time, frame)
+
+    def raw_channel(self, topic: str, link: Mapping[str, str]) -> LogChannel:
+        """The raw channel ``topic`` for :meth:`write_raw`, registered as :meth:`raw` does."""
+        self._live_writer()
+        channel = self._channels.get(topic)
+        return channel if channel is not None else self._open_raw(topic, link)
+
+    def json_channel(self, topic: str, schema_name: str, schema: Mapping[str, Any]) -> LogChannel:
+        """The JSON channel ``topic`` for :meth:`write`, registered as :meth:`json` does."""
+        self._live_writer()
+        channel = self._channels.get(topic)
+        return channel if channel is not None else self._open_json(topic, schema_name, schema)
+
+    def write(
+        self, channel: LogChannel, log_time: int, data: bytes, publish_time: int | None = None
+    ) -> None:
+        """One message, already encoded (:meth:`encode_json`), on a registered channel."""
         writer = self._writer
         if writer is None:
             raise RecorderClosedError(f"recorder for {self.path} is closed")
-        channel = self._channels.get(topic)
-        if channel is None:
-            channel = self._open_raw(topic, link)
         channel.sequence = sequence = (channel.sequence + 1) & _SEQUENCE_MASK
-        writer.add_message(channel.id, log_time, encode_raw_frame(frame), log_time, sequence)
+        writer.add_message(
+            channel.id, log_time, data, log_time if publish_time is None else publish_time, sequence
+        )
         self.messages += 1
+
+    def write_raw(self, channel: LogChannel, log_time: int, frame: bytes) -> None:
+        """One exact MAVLink frame on a registered raw channel."""
+        self.write(channel, log_time, encode_raw_frame(frame))
         self.bytes_raw += len(frame)
 
     def mavlink(self, msg: Any, log_time: int, publish_time: int | None = None) -> None:
         """Log a decoded pymavlink message on ``/mavlink/<src sys>/<src comp>/<TYPE>`` as JSON,
         with the schema generated from its class (``mavlink.<TYPE>``)."""
-        writer = self._writer
-        if writer is None:
-            raise RecorderClosedError(f"recorder for {self.path} is closed")
+        self._live_writer()
         key = (msg.get_srcSystem(), msg.get_srcComponent(), type(msg))
         channel = self._mavlink_channels.get(key)
         if channel is None:
             channel = self._open_mavlink(key)
-        channel.sequence = sequence = (channel.sequence + 1) & _SEQUENCE_MASK
-        writer.add_message(
-            channel.id,
-            log_time,
-            orjson.dumps(message_to_json(msg)),
-            log_time if publish_time is None else publish_time,
-            sequence,
-        )
-        self.messages += 1
+        self.write(channel, log_time, orjson.dumps(message_to_json(msg)), publish_time)
 
     def json(
         self,
@@ -268,21 +293,7 @@ class Recorder:
         publish_time: int | None = None,
     ) -> None:
         """:meth:`json` of an object already encoded by :meth:`encode_json`."""
-        writer = self._writer
-        if writer is None:
-            raise RecorderClosedError(f"recorder for {self.path} is closed")
-        channel = self._channels.get(topic)
-        if channel is None:
-            channel = self._open_json(topic, schema_name, schema)
-        channel.sequence = sequence = (channel.sequence + 1) & _SEQUENCE_MASK
-        writer.add_message(
-            channel.id,
-            log_time,
-            data,
-            log_time if publish_time is None else publish_time,
-            sequence,
-        )
-        self.messages += 1
+        self.write(self.json_channel(topic, schema_name, schema), log_time, data, publish_time)
 
     def attach(
         self, name: str, data: bytes, media_type: str, log_time: int, *, create_time: int = 0
@@ -305,7 +316,7 @@ class Recorder:
 
     def _register_channel(
         self, topic: str, message_encoding: str, schema_id: int, metadata: Mapping[str, str]
-    ) -> _Channel:
+    ) -> LogChannel:
         channel_id = self._live_writer().register_channel(
             topic=topic,
             message_encoding=message_encoding,
@@ -313,13 +324,13 @@ class Recorder:
             metadata=dict(metadata),
         )
         self.channels += 1
-        return _Channel(channel_id)
+        return LogChannel(channel_id)
 
     def _check_free(self, topic: str) -> None:
         if topic in self._mavlink_topics:
             raise RecorderError(f"topic {topic} is already used by a decoded MAVLink channel")
 
-    def _open_raw(self, topic: str, link: Mapping[str, str]) -> _Channel:
+    def _open_raw(self, topic: str, link: Mapping[str, str]) -> LogChannel:
         self._check_free(topic)
         if not self._raw_schema_id:
             self._raw_schema_id = self._live_writer().register_schema(
@@ -330,7 +341,7 @@ class Recorder:
         self._channels[topic] = channel
         return channel
 
-    def _open_mavlink(self, key: tuple[int, int, type]) -> _Channel:
+    def _open_mavlink(self, key: tuple[int, int, type]) -> LogChannel:
         system_id, component_id, message_class = key
         schema_id = self._mavlink_schema_ids.get(message_class)
         if schema_id is None:
@@ -349,7 +360,7 @@ class Recorder:
         self._mavlink_topics.add(topic)
         return channel
 
-    def _open_json(self, topic: str, schema_name: str, schema: Mapping[str, Any]) -> _Channel:
+    def _open_json(self, topic: str, schema_name: str, schema: Mapping[str, Any]) -> LogChannel:
         self._check_free(topic)
         data = orjson.dumps(schema, default=_json_default)
         known = self._json_schema_ids.get(schema_name)
@@ -456,6 +467,20 @@ class NullRecorder:
         schema: Mapping[str, Any],
         publish_time: int | None = None,
     ) -> None:
+        pass
+
+    def raw_channel(self, topic: str, link: Mapping[str, str]) -> LogChannel:
+        return LogChannel(0)
+
+    def json_channel(self, topic: str, schema_name: str, schema: Mapping[str, Any]) -> LogChannel:
+        return LogChannel(0)
+
+    def write(
+        self, channel: LogChannel, log_time: int, data: bytes, publish_time: int | None = None
+    ) -> None:
+        pass
+
+    def write_raw(self, channel: LogChannel, log_time: int, frame: bytes) -> None:
         pass
 
     def attach(

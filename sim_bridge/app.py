@@ -116,6 +116,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         flush=True,
     )
     print(server.costs.line("sim_bridge", counters.steps), flush=True)
+    print(f"sim_bridge: waiting: {server.waiter.summary()}", flush=True)
     flight = server.flight_real_time_factor()
     if flight is not None:
         print(

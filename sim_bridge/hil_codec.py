@@ -217,13 +217,13 @@ def odometry_to_state(msg: Any) -> VehicleState:
     Raises :class:`HilCodecError` unless the pose is in MAV_FRAME_LOCAL_NED and the twist in
     MAV_FRAME_BODY_FRD, or if the quaternion is zero or not finite.
     """
-    f = msg if isinstance(msg, Mapping) else _Attributes(msg)
-    if f["frame_id"] != MAV_FRAME_LOCAL_NED or f["child_frame_id"] != MAV_FRAME_BODY_FRD:
+    f = msg.__getitem__ if isinstance(msg, Mapping) else msg.__getattribute__
+    if f("frame_id") != MAV_FRAME_LOCAL_NED or f("child_frame_id") != MAV_FRAME_BODY_FRD:
         raise HilCodecError(
-            f"ODOMETRY frames {f['frame_id']}/{f['child_frame_id']} are not LOCAL_NED/BODY_FRD"
+            f"ODOMETRY frames {f('frame_id')}/{f('child_frame_id')} are not LOCAL_NED/BODY_FRD"
             f" ({MAV_FRAME_LOCAL_NED}/{MAV_FRAME_BODY_FRD})"
         )
-    qw, qx, qy, qz = f["q"]
+    qw, qx, qy, qz = f("q")
     try:
         q_enu_flu = quat_ned_frd_to_enu_flu((qw, qx, qy, qz))
         euler = euler_zyx_from_quat(q_enu_flu)
@@ -232,11 +232,11 @@ def odometry_to_state(msg: Any) -> VehicleState:
     # float32 components are not exactly unit: rotate with the normalised quaternion, as
     # euler_zyx_from_quat does
     q_unit = quat_normalize(q_enu_flu)
-    vel_flu = frd_to_flu((f["vx"], f["vy"], f["vz"]))
-    omega_flu = rates_frd_to_flu((f["rollspeed"], f["pitchspeed"], f["yawspeed"]))
+    vel_flu = frd_to_flu((f("vx"), f("vy"), f("vz")))
+    omega_flu = rates_frd_to_flu((f("rollspeed"), f("pitchspeed"), f("yawspeed")))
     return VehicleState(
-        f["time_usec"] * 1e-6,
-        ned_to_enu((f["x"], f["y"], f["z"])),
+        f("time_usec") * 1e-6,
+        ned_to_enu((f("x"), f("y"), f("z"))),
         quat_rotate(q_unit, vel_flu),
         euler,
         body_rates_flu_to_euler_rates(euler, omega_flu),
@@ -283,18 +283,6 @@ def actuator_controls_armed(msg: Any) -> bool:
 
 
 # --- helpers ---------------------------------------------------------------------------------
-
-
-class _Attributes:
-    """Item access to a decoded message's attributes."""
-
-    __slots__ = ("_msg",)
-
-    def __init__(self, msg: Any) -> None:
-        self._msg = msg
-
-    def __getitem__(self, name: str) -> Any:
-        return getattr(self._msg, name)
 
 
 def _int16(value: float) -> int:

@@ -151,7 +151,7 @@ class HilServer:
         self._reported_rejections = RejectionCounts()
         self._next_rejection_report_s = 0.0
         self._readers = (link,)
-        self._waiter = SpinWait()  # the FCU's answer comes within a fraction of a millisecond
+        self.waiter = SpinWait()  # the FCU's answer comes within a fraction of a millisecond
         self.costs = StepCosts()  # wall time per section of the step, printed at exit
 
     def _record(self) -> None:
@@ -183,13 +183,20 @@ class HilServer:
         }
         return pack_frame(self.link.mav, _DEBUG_FLOAT_ARRAY, fields)
 
-    def _sensor_frame(self) -> bytes:
-        obs = self.core.observe()
+    def _sensor_frame(self, obs: Observation) -> bytes:
+        """The step's datagram: navigation (ODOMETRY) and then the IMU (HIL_SENSOR, whose
+        ``time_usec`` is the step the FCU answers)."""
         mav = self.link.mav
-        vehicle = self.core.vehicle
         odometry = pack_frame(mav, _ODOMETRY, hil_codec.odometry_fields(obs.nav, obs.time_usec))
-        state = pack_frame(
-            mav,
+        sensor = pack_frame(mav, _HIL_SENSOR, hil_codec.hil_sensor_fields(obs.imu))
+        return odometry + sensor
+
+    def _ground_truth_frame(self, obs: Observation) -> bytes:
+        """HIL_STATE_QUATERNION of the step: ground truth only, which the FCU does not fly on
+        (as in PX4), so it travels after the step's datagram, off the lockstep's path."""
+        vehicle = self.core.vehicle
+        return pack_frame(
+            self.link.mav,
             _HIL_STATE_QUATERNION,
             hil_codec.hil_state_fields(
                 obs.truth,
@@ -201,8 +208,6 @@ class HilServer:
                 air_density_kgpm3=vehicle.air_density_kgpm3,
             ),
         )
-        sensor = pack_frame(mav, _HIL_SENSOR, hil_codec.hil_sensor_fields(obs.imu))
-        return odometry + state + sensor
 
     def _heartbeat_if_due(self, now_s: float) -> None:
         if now_s < self._next_heartbeat_s:
@@ -374,7 +379,7 @@ class HilServer:
         t0 = clock()
         obs = self.core.observe()  # gusts, navigation error and IMU of this step
         t1 = clock()
-        frame = self._sensor_frame()
+        frame = self._sensor_frame(obs)
         t2 = clock()
         expected_usec = obs.time_usec
         self.link.send_bytes(frame)
@@ -382,11 +387,14 @@ class HilServer:
         costs.add("gusts+navigation+IMU", t1 - t0)
         costs.add("MAVLink pack", t2 - t1)
         costs.add("send", t3 - t2)
+        # then the step's ground truth in its own datagram, packed while the FCU computes its
+        # answer (and, when the run is logged, the truth array the FCU logs after answering);
+        # not repeated if the step is re-sent
+        truth = self._ground_truth_frame(obs)
         if self.send_truth:
-            # its own datagram, after the step's: packed while the FCU computes its answer,
-            # logged by the FCU after that answer, and not repeated if the step is re-sent
-            self.link.send_bytes(self._truth_frame(obs))
-            costs.add("truth frame", clock() - t3)
+            truth += self._truth_frame(obs)
+        self.link.send_bytes(truth)
+        costs.add("ground truth", clock() - t3)
         timeout_s = self._stall_timeout_s()
         now = time.perf_counter()
         deadline = now + timeout_s
@@ -397,7 +405,7 @@ class HilServer:
             self._heartbeat_if_due(now)
             wait = max(0.0, min(deadline, self._next_heartbeat_s) - now)
             t0 = clock()
-            ready = self._waiter.wait(self._readers, min(wait, _POLL_S))
+            ready = self.waiter.wait(self._readers, min(wait, _POLL_S))
             t1 = clock()
             costs.add("waiting for the FCU", t1 - t0)
             if ready:

@@ -7,11 +7,13 @@ side of an idle machine: as much as the whole codec. Polling the socket without 
 spin) avoids that, but on a loaded machine a spinning process takes the core its peer needs
 and the step gets slower instead.
 
-:class:`SpinWait` therefore measures which is faster here and now: it alternates short trials
-of both ways (spin for at most ``spin_s``, then block; or block at once), compares the mean
-wait of the waits that got a frame, keeps the faster way for the next stretch of waits, then
-tries both again. Spinning must win clearly (``SPIN_MARGIN``) to be kept, so a paced run, whose
-waits are as long either way, blocks and costs no CPU.
+:class:`SpinWait` therefore measures which is faster here and now. A trial alternates short
+blocks of waits of either way (spin for at most ``spin_s``, then block; or block at once), so a
+machine that gets faster or slower during the trial weighs on both alike; the faster way is
+kept for the next stretch of waits, then both are tried again. Spinning must win clearly
+(``SPIN_MARGIN``) to be kept, so a paced run, whose waits are as long either way, blocks and
+costs no CPU. Readiness is checked with one ``poll`` system call on descriptors registered
+once, which costs less than ``select`` over objects.
 """
 
 from __future__ import annotations
@@ -22,9 +24,13 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 DEFAULT_SPIN_S = 0.001  # several times a step's compute on either side; bounded waste
-TRIAL_WAITS = 200  # waits per trial of each way (half a second of flight at 400 Hz)
+TRIAL_BLOCK_WAITS = 50  # waits of one way in a row during a trial
+TRIAL_BLOCKS = 8  # blocks of a trial, alternately spinning and blocking: 400 waits in all
 KEEP_WAITS = 4000  # waits the faster way is kept before both are tried again
-SPIN_MARGIN = 0.9  # spinning is kept only if its mean wait is under 90 % of blocking's
+# Spinning is kept only if its waits take under 95 % of blocking's. At --speed max it saves
+# the sleeping process's wake-up, 15-30 % of a wait on this class of machine; a paced run's
+# waits are the same either way (to within a few per cent).
+SPIN_MARGIN = 0.95
 
 
 class SpinWait:
@@ -32,40 +38,33 @@ class SpinWait:
 
     def __init__(self, spin_s: float = DEFAULT_SPIN_S) -> None:
         self.spin_s = spin_s
-        self.spinning = spin_s > 0.0  # the way used now; trials start with spinning
-        self._phase_left = TRIAL_WAITS if self.spinning else -1  # -1: never spin
-        self._trial = 0  # 0: trying to spin, 1: trying to block, 2: keeping the faster
-        self._sum_s = 0.0
-        self._samples = 0
-        self._spin_mean_s = 0.0
+        self.spinning = spin_s > 0.0  # the way used now; a trial starts with spinning
+        self._trying = self.spinning  # in a trial (False: keeping a way, or never spinning)
+        # timed waits left in this block (or kept stretch); -1: never spinning, never timed
+        self._left = TRIAL_BLOCK_WAITS if self.spinning else -1
+        self._blocks_left = TRIAL_BLOCKS
+        self._waited_s = [0.0, 0.0]  # this trial's timed waits: [blocking, spinning]
+        self.trial_means_s: tuple[float, float] | None = None  # last trial: (spin, block)
         self.spun_ready = 0  # waits answered while spinning
+        self.waits = 0  # waits that got a frame
+        self._polled: Sequence[Any] | None = None  # the readers _poll checks
+        self._polled_list: list[Any] = []
+        self._poll: Callable[[], list[Any]] = list
 
     def wait(
         self,
         readers: Sequence[Any],
         timeout_s: float,
-        idle: Callable[[], bool] | None = None,
     ) -> list[Any]:
-        """The readers that are readable within ``timeout_s`` (an empty list: none).
-
-        ``idle()`` is work that may be done meanwhile, a little at a time: it is called between
-        polls while it returns True (there is more), and until then before blocking."""
+        """The readers that are readable within ``timeout_s`` (an empty list: none)."""
         clock = time.perf_counter
         started = clock()
-        poll = select.select
+        poll = self._poll_now(readers)
         ready: list[Any] = []
-        if idle is not None:
-            while not ready and idle():
-                ready = poll(readers, (), (), 0.0)[0]
-            if ready:
-                if self._phase_left >= 0:
-                    self._sample(clock() - started)
-                return ready
-            timeout_s = max(0.0, timeout_s - (clock() - started))
         if self.spinning and timeout_s > 0.0:
             end = clock() + min(self.spin_s, timeout_s)
             while not ready:
-                ready = poll(readers, (), (), 0.0)[0]
+                ready = poll()
                 if clock() >= end:
                     break
             if ready:
@@ -74,23 +73,66 @@ class SpinWait:
                 timeout_s = max(0.0, timeout_s - self.spin_s)
         if not ready:
             ready = select.select(readers, (), (), timeout_s)[0]
-        if ready and self._phase_left >= 0:
-            self._sample(clock() - started)
+        if ready:
+            self.waits += 1
+            if self._left > 0:
+                self._sample(clock() - started)
         return ready
 
+    def summary(self) -> str:
+        """``N waits, X % answered while spinning`` and the last trial's mean waits."""
+        share = 100.0 * self.spun_ready / self.waits if self.waits else 0.0
+        text = f"{self.waits} waits, {share:.0f} % answered while spinning"
+        if self.trial_means_s is not None:
+            spin_us, block_us = (1e6 * mean for mean in self.trial_means_s)
+            text += f" (last trial: {spin_us:.0f} us a wait spinning, {block_us:.0f} blocking)"
+        return text
+
+    def _poll_now(self, readers: Sequence[Any]) -> Callable[[], list[Any]]:
+        """A non-blocking readiness check of ``readers`` (in their order): one ``poll``
+        system call on descriptors registered once, cheaper than ``select`` over objects."""
+        if readers is self._polled:
+            return self._poll
+        if list(readers) == self._polled_list:  # the same readers in a new sequence
+            self._polled = readers
+            return self._poll
+        poller = select.poll()
+        by_fd = {}
+        for reader in readers:
+            fd = reader.fileno()
+            poller.register(fd, select.POLLIN)
+            by_fd[fd] = reader
+        order = {fd: i for i, fd in enumerate(by_fd)}
+
+        def poll() -> list[Any]:
+            events = poller.poll(0)
+            if not events:
+                return []
+            if len(events) == 1:
+                return [by_fd[events[0][0]]]
+            return [by_fd[fd] for fd in sorted((fd for fd, _ in events), key=order.get)]
+
+        self._polled, self._polled_list, self._poll = readers, list(readers), poll
+        return self._poll
+
     def _sample(self, waited_s: float) -> None:
-        self._sum_s += waited_s
-        self._samples += 1
-        self._phase_left -= 1
-        if self._phase_left > 0:
+        if self._trying:
+            self._waited_s[self.spinning] += waited_s
+        self._left -= 1
+        if self._left > 0:
             return
-        mean = self._sum_s / self._samples
-        self._sum_s, self._samples = 0.0, 0
-        if self._trial == 0:  # spinning tried: now blocking
-            self._spin_mean_s = mean
-            self._trial, self.spinning, self._phase_left = 1, False, TRIAL_WAITS
-        elif self._trial == 1:  # both tried: keep the faster
-            self.spinning = self._spin_mean_s < SPIN_MARGIN * mean
-            self._trial, self._phase_left = 2, KEEP_WAITS
-        else:  # kept long enough: try both again
-            self._trial, self.spinning, self._phase_left = 0, True, TRIAL_WAITS
+        if not self._trying:  # kept long enough: a new trial, spinning first
+            self._trying, self.spinning = True, True
+            self._blocks_left, self._left = TRIAL_BLOCKS, TRIAL_BLOCK_WAITS
+            self._waited_s = [0.0, 0.0]
+            return
+        self._blocks_left -= 1
+        if self._blocks_left > 0:  # the next block, the other way
+            self.spinning = not self.spinning
+            self._left = TRIAL_BLOCK_WAITS
+            return
+        blocking_s, spinning_s = self._waited_s
+        per_way = TRIAL_BLOCKS // 2 * TRIAL_BLOCK_WAITS
+        self.trial_means_s = (spinning_s / per_way, blocking_s / per_way)
+        self.spinning = spinning_s < SPIN_MARGIN * blocking_s
+        self._trying, self._left = False, KEEP_WAITS

@@ -107,15 +107,19 @@ class UdpLink:
     def local_port(self) -> int:
         return self.sock.getsockname()[1]
 
-    def receive(self) -> list[mavlink2.MAVLink_message]:
-        """Every message waiting on the socket (non-blocking); bad frames are counted."""
-        return [msg for msg, _ in self.receive_with_senders()]
+    def receive(self, max_datagrams: int | None = None) -> list[mavlink2.MAVLink_message]:
+        """Every message waiting on the socket (non-blocking), or those of the first
+        ``max_datagrams`` datagrams; bad frames are counted."""
+        return [msg for msg, _ in self.receive_with_senders(max_datagrams)]
 
-    def receive_with_senders(self) -> list[tuple[mavlink2.MAVLink_message, Address]]:
+    def receive_with_senders(
+        self, max_datagrams: int | None = None
+    ) -> list[tuple[mavlink2.MAVLink_message, Address]]:
         """Like :meth:`receive`, with the address each message came from."""
         messages: list[tuple[mavlink2.MAVLink_message, Address]] = []
         counters = self.counters
-        while True:
+        datagrams = 0
+        while max_datagrams is None or datagrams < max_datagrams:
             try:
                 data, addr = self.sock.recvfrom(_MAX_DATAGRAM)
             except (BlockingIOError, InterruptedError):
@@ -124,6 +128,7 @@ class UdpLink:
                 # ICMP port-unreachable from an earlier send surfaces here on Linux
                 counters.tx_errors += 1
                 continue
+            datagrams += 1
             counters.rx_datagrams += 1
             if self.locked and addr != self.remote:
                 counters.rx_foreign += 1
@@ -170,6 +175,7 @@ class UdpLink:
                 counters.rx_bad += 1
             if signing and accepted:
                 self._remember(addr)  # a sender without the key is not answered
+        return messages
 
     def _drop_partial_frame(self) -> bool:
         """Forget bytes left over from this datagram: over UDP a frame never spans datagrams,

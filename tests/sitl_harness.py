@@ -193,18 +193,6 @@ class GroundStation(GcsLink):
         except GcsTimeoutError as exc:
             raise AssertionError(f"{exc}; recent STATUSTEXT: {self.statustexts[-5:]}") from None
 
-    def wait_armable(self, timeout_s: float = 10.0) -> mavlink2.MAVLink_message:
-        """SYS_STATUS (1 Hz) with the pre-arm health bit set, as QGroundControl and MAVSDK wait
-        for before arming: the vehicle has the simulator's data. A ground station that arms
-        on the FCU's first heartbeat can beat the simulator's first step and be refused."""
-        prearm = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
-        return self.wait(
-            "SYS_STATUS",
-            lambda m: bool(m.onboard_control_sensors_health & prearm),
-            timeout_s=timeout_s,
-            what="the pre-arm checks passing",
-        )
-
     def wait_statustext(self, fragment: str, timeout_s: float = 5.0) -> str:
         """A STATUSTEXT containing ``fragment``, already received or arriving in time."""
         deadline = time.monotonic() + timeout_s

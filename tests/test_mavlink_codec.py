@@ -17,7 +17,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from sim_bridge import mavlink_codec
-from sim_bridge.lockstep_wait import SpinWait
+from sim_bridge.lockstep_wait import TRIAL_BLOCK_WAITS, TRIAL_BLOCKS, SpinWait
 from sim_bridge.mavlink_link import UdpLink
 
 HIL_MESSAGES = (
@@ -162,11 +162,15 @@ def test_spin_wait_times_out_and_blocks_for_a_paced_peer() -> None:
     peer = threading.Thread(target=paced_peer, daemon=True)
     peer.start()
     try:
-        for _ in range(450):  # both trials (200 waits each) and into the kept way
+        for _ in range(TRIAL_BLOCKS * TRIAL_BLOCK_WAITS + 50):  # a whole trial, into the kept way
             assert waiter.wait((a,), 1.0) == [a], "the paced peer's frame did not come in 1 s"
             a.recv(16)
         # spinning saves nothing when every wait is a 3 ms pause: the waiter blocks
-        assert not waiter.spinning
+        assert waiter.trial_means_s is not None
+        spin_ms, block_ms = (1e3 * mean for mean in waiter.trial_means_s)
+        assert not waiter.spinning, (
+            f"spinning kept: waits {spin_ms:.2f} ms, blocking {block_ms:.2f}"
+        )
     finally:
         stop.set()
         peer.join(2.0)

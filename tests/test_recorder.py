@@ -673,3 +673,58 @@ def test_packed_message_index_writes_the_official_bytes() -> None:
         PackedMessageIndex(channel_id=9, records=records).write(ours)
         MessageIndex(channel_id=9, records=records).write(theirs)
         assert ours.end() == theirs.end(), count
+
+
+def test_fast_writer_writes_what_the_official_writer_writes(tmp_path: Path) -> None:
+    """FastWriter (logs/fast_writer.py) keeps the chunk bounds and the file statistics from
+    the chunks' indexes and compresses at zstd level 1: the summary (statistics, chunk
+    indexes) and every message must be those of mcap's own writer for the same calls; only
+    the compressed bytes differ, and they are level 1's."""
+    import random
+
+    import zstandard
+    from mcap.records import Chunk
+    from mcap.writer import CompressionType, IndexType, Writer
+
+    from logs.fast_writer import ZSTD_LEVEL, FastWriter
+
+    rng = random.Random(11)
+    # out-of-order log times within and across chunks, three channels, small chunks
+    calls = [(rng.randrange(3), 1_000 + i * 10 + rng.randrange(-25, 25)) for i in range(3000)]
+    summaries = []
+    for cls in (FastWriter, Writer):
+        path = tmp_path / f"{cls.__name__}.mcap"
+        with path.open("wb") as stream:
+            writer = cls(
+                stream,
+                chunk_size=4096,
+                compression=CompressionType.ZSTD,
+                index_types=IndexType.ALL,
+            )
+            writer.start(profile="", library="test")
+            schema = writer.register_schema("s", "jsonschema", b"{}")
+            ids = [writer.register_channel(f"/c{k}", "json", schema) for k in range(3)]
+            for n, (k, log_time) in enumerate(calls):
+                writer.add_message(ids[k], log_time, b'{"n":%d}' % n, log_time + 1, n)
+                if n == 1700:
+                    writer.flush()  # a chunk closed early, as the recorder's timed flushes do
+            writer.finish()
+        reader = make_reader(path.open("rb"))
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        chunks = [
+            (c.message_start_time, c.message_end_time, c.uncompressed_size, c.compression)
+            for c in summary.chunk_indexes
+        ]
+        messages = [(c.topic, m.log_time, m.data, m.sequence) for _, c, m in reader.iter_messages()]
+        summaries.append((summary.statistics, chunks, messages, path))
+    ours, theirs = summaries
+    assert ours[0] == theirs[0]  # message count, per channel counts, first and last log time
+    assert len(ours[1]) > 10 and ours[1] == theirs[1]
+    assert ours[2] == theirs[2] and len(ours[2]) == len(calls)
+    compressor = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
+    records = StreamReader(ours[3].open("rb"), emit_chunks=True).records
+    chunk_records = [r for r in records if isinstance(r, Chunk)]
+    for chunk in chunk_records:
+        data = zstandard.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+        assert chunk.data == compressor.compress(data)
