@@ -146,6 +146,8 @@ class FcuNode:
         signing_key: bytes | None = None,
     ) -> None:
         self.links = links
+        # ground truth: logged, never flown on (PX4 only publishes it as *_groundtruth)
+        links.hil.undecoded = frozenset({mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION})
         self.system_id = system_id
         self.ltp = ltp
         self.dt_s = 1.0 / rate_hz

@@ -409,9 +409,10 @@ class HilServer:
             t1 = clock()
             costs.add("waiting for the FCU", t1 - t0)
             if ready:
-                # serve the whole batch: a PARAM_SET read along with the answer must not be lost
+                # one datagram at a time (the FCU's answer comes alone); anything else the FCU
+                # sent (a forwarded PARAM_SET ...) is read and served at the next poll
                 answer = None
-                received = self.link.receive()
+                received = self.link.receive(1)
                 costs.add("MAVLink parse", clock() - t1)
                 for msg in received:
                     if msg.get_type() != "HIL_ACTUATOR_CONTROLS":

@@ -19,6 +19,7 @@ once, which costs less than ``select`` over objects.
 from __future__ import annotations
 
 import select
+import statistics
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -43,8 +44,8 @@ class SpinWait:
         # timed waits left in this block (or kept stretch); -1: never spinning, never timed
         self._left = TRIAL_BLOCK_WAITS if self.spinning else -1
         self._blocks_left = TRIAL_BLOCKS
-        self._waited_s = [0.0, 0.0]  # this trial's timed waits: [blocking, spinning]
-        self.trial_means_s: tuple[float, float] | None = None  # last trial: (spin, block)
+        self._waited_s: tuple[list[float], list[float]] = ([], [])  # [blocking, spinning]
+        self.trial_medians_s: tuple[float, float] | None = None  # last trial: (spin, block)
         self.spun_ready = 0  # waits answered while spinning
         self.waits = 0  # waits that got a frame
         self._polled: Sequence[Any] | None = None  # the readers _poll checks
@@ -80,12 +81,14 @@ class SpinWait:
         return ready
 
     def summary(self) -> str:
-        """``N waits, X % answered while spinning`` and the last trial's mean waits."""
+        """``N waits, X % answered while spinning`` and the last trial's median waits."""
         share = 100.0 * self.spun_ready / self.waits if self.waits else 0.0
         text = f"{self.waits} waits, {share:.0f} % answered while spinning"
-        if self.trial_means_s is not None:
-            spin_us, block_us = (1e6 * mean for mean in self.trial_means_s)
-            text += f" (last trial: {spin_us:.0f} us a wait spinning, {block_us:.0f} blocking)"
+        if self.trial_medians_s is not None:
+            spin_us, block_us = (1e6 * median for median in self.trial_medians_s)
+            text += (
+                f" (last trial, median wait: {spin_us:.0f} us spinning, {block_us:.0f} blocking)"
+            )
         return text
 
     def _poll_now(self, readers: Sequence[Any]) -> Callable[[], list[Any]]:
@@ -117,22 +120,23 @@ class SpinWait:
 
     def _sample(self, waited_s: float) -> None:
         if self._trying:
-            self._waited_s[self.spinning] += waited_s
+            self._waited_s[self.spinning].append(waited_s)
         self._left -= 1
         if self._left > 0:
             return
         if not self._trying:  # kept long enough: a new trial, spinning first
             self._trying, self.spinning = True, True
             self._blocks_left, self._left = TRIAL_BLOCKS, TRIAL_BLOCK_WAITS
-            self._waited_s = [0.0, 0.0]
+            self._waited_s = ([], [])
             return
         self._blocks_left -= 1
         if self._blocks_left > 0:  # the next block, the other way
             self.spinning = not self.spinning
             self._left = TRIAL_BLOCK_WAITS
             return
-        blocking_s, spinning_s = self._waited_s
-        per_way = TRIAL_BLOCKS // 2 * TRIAL_BLOCK_WAITS
-        self.trial_means_s = (spinning_s / per_way, blocking_s / per_way)
+        # medians: a peer's occasional long step (the FCU closing a log chunk takes 2 ms)
+        # falls into a block of either way by chance and would swing a mean
+        blocking_s, spinning_s = (statistics.median(waits) for waits in self._waited_s)
+        self.trial_medians_s = (spinning_s, blocking_s)
         self.spinning = spinning_s < SPIN_MARGIN * blocking_s
         self._trying, self._left = False, KEEP_WAITS

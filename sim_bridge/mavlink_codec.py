@@ -19,7 +19,7 @@ is re-declared here), and the compiled CRC pymavlink itself uses (``fastcrc``'s 
 from __future__ import annotations
 
 import struct
-from collections.abc import Mapping
+from collections.abc import Container, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -171,10 +171,14 @@ def pack_frame(mav: mavlink2.MAVLink, message: MessageLayout, fields: Mapping[st
     return header + payload + _CRC.pack(crc)
 
 
-def parse_datagram(data: bytes) -> list[mavlink2.MAVLink_message] | None:
+def parse_datagram(
+    data: bytes, undecoded: Container[int] = ()
+) -> list[mavlink2.MAVLink_message | bytes] | None:
     """The messages of a datagram of whole, unsigned, known, CRC-valid MAVLink 2 frames, in
-    order; None as soon as anything else is found (the caller then uses pymavlink)."""
-    messages: list[mavlink2.MAVLink_message] = []
+    order; None as soon as anything else is found (the caller then uses pymavlink). A frame
+    whose message id is in ``undecoded`` is checked all the same but comes as its bytes (a
+    receiver that only logs it need not decode it)."""
+    messages: list[mavlink2.MAVLink_message | bytes] = []
     offset = 0
     total = len(data)
     if total == 0:
@@ -196,9 +200,13 @@ def parse_datagram(data: bytes) -> list[mavlink2.MAVLink_message] | None:
         crc = _CRC.unpack_from(data, end - 2)[0]
         if _mcrf4xx(message.crc_extra_byte, _mcrf4xx(body, 0xFFFF)) != crc:
             return None
+        frame = data[offset:end]
+        if msg_id in undecoded:
+            messages.append(frame)
+            offset = end
+            continue
         payload = body[_HEADER_LEN - 1 :]
         msg = message.new_message(message.decode_payload(payload))
-        frame = data[offset:end]
         msg._msgbuf = bytearray(frame)
         msg._payload = msg._msgbuf[6:-2]  # sic: what pymavlink's decode keeps
         msg._crc = crc

@@ -91,6 +91,9 @@ class UdpLink:
         # Optional observers of every good frame received and every frame sent (the log).
         self.tap_rx: Callable[[bytes], None] | None = None
         self.tap_tx: Callable[[bytes], None] | None = None
+        # Message ids this end never reads: counted, checked and tapped, but not decoded nor
+        # returned (on an unsigned link; a signed one decodes everything to check it).
+        self.undecoded: frozenset[int] = frozenset()
         self.mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self.mav.robust_parsing = True
         self.counters = LinkCounters()
@@ -137,11 +140,15 @@ class UdpLink:
             if not signing:
                 self._remember(addr)
             bad_before = counters.rx_bad + counters.signing.rejected
-            fast = None if signing else parse_datagram(data)
+            fast = None if signing else parse_datagram(data, self.undecoded)
             if fast is not None:
                 # whole, valid, unsigned frames: what pymavlink would give, several times faster
                 counters.rx_messages += len(fast)
                 for msg in fast:
+                    if type(msg) is bytes:  # one of ``undecoded``: only seen by the tap
+                        if self.tap_rx is not None:
+                            self.tap_rx(msg)
+                        continue
                     messages.append((msg, addr))
                     if self.tap_rx is not None:
                         self.tap_rx(msg.get_msgbuf())

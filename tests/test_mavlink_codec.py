@@ -166,8 +166,8 @@ def test_spin_wait_times_out_and_blocks_for_a_paced_peer() -> None:
             assert waiter.wait((a,), 1.0) == [a], "the paced peer's frame did not come in 1 s"
             a.recv(16)
         # spinning saves nothing when every wait is a 3 ms pause: the waiter blocks
-        assert waiter.trial_means_s is not None
-        spin_ms, block_ms = (1e3 * mean for mean in waiter.trial_means_s)
+        assert waiter.trial_medians_s is not None
+        spin_ms, block_ms = (1e3 * median for median in waiter.trial_medians_s)
         assert not waiter.spinning, (
             f"spinning kept: waits {spin_ms:.2f} ms, blocking {block_ms:.2f}"
         )
@@ -176,3 +176,41 @@ def test_spin_wait_times_out_and_blocks_for_a_paced_peer() -> None:
         peer.join(2.0)
         a.close()
         b.close()
+
+
+def test_undecoded_frames_are_checked_counted_and_tapped_in_order_but_not_returned() -> None:
+    """The FCU leaves HIL_STATE_QUATERNION (ground truth it only logs) undecoded: the frame is
+    still CRC-checked, counted and given to the log's tap in its place, byte for byte."""
+    good = _hil_datagram()
+    state_id = mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
+    parsed = mavlink_codec.parse_datagram(good, undecoded={state_id})
+    assert parsed is not None
+    frames = [m if isinstance(m, bytes) else bytes(m.get_msgbuf()) for m in parsed]
+    assert b"".join(frames) == good  # every frame, in order, exactly
+    assert [isinstance(m, bytes) for m in parsed] == [cls.id == state_id for cls in HIL_MESSAGES]
+    bad = bytearray(good)
+    second_end = len(frames[0]) + len(frames[1])  # the HIL_STATE_QUATERNION frame's CRC
+    bad[second_end - 1] ^= 0x01
+    assert mavlink_codec.parse_datagram(bytes(bad), undecoded={state_id}) is None
+
+    rx_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx_sock.bind(("127.0.0.1", 0))
+    rx_sock.setblocking(False)
+    rx = UdpLink("rx", rx_sock, remote=None, source_system=1, source_component=1)
+    rx.undecoded = frozenset({state_id})
+    tapped: list[bytes] = []
+    rx.tap_rx = tapped.append
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+            tx.sendto(good, rx_sock.getsockname())
+            got: list[mavlink2.MAVLink_message] = []
+            deadline = time.monotonic() + 5.0
+            while not got and time.monotonic() < deadline:
+                got = rx.receive()
+        assert [m.get_type() for m in got] == [
+            cls.msgname for cls in HIL_MESSAGES if cls.id != state_id
+        ]
+        assert [bytes(t) for t in tapped] == frames
+        assert rx.counters.rx_messages == len(HIL_MESSAGES)
+    finally:
+        rx.close()
