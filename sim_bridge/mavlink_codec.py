@@ -45,6 +45,9 @@ class MessageLayout:
     names_in_wire_order: tuple[str, ...]
     array_lengths_in_wire_order: tuple[int, ...]  # 0: a scalar or a char string
     wire_index_of_field: tuple[int, ...]  # for each field in declaration order
+    # for each field in declaration order: where it is in the unpacked payload (an index, or
+    # a slice for an array) and whether it is an array
+    flat_of_field: tuple[tuple[int | slice, bool], ...]
     scalar_only: bool
     char_fields: tuple[int, ...]  # declaration-order indices of char[] fields
     declared_names: tuple[str, ...]
@@ -60,6 +63,15 @@ class MessageLayout:
             for name, length in zip(ordered, msg_cls.array_lengths, strict=True)
         )
         char_fields = tuple(i for i, name in enumerate(declared) if types[name] == "char")
+        flat_at: dict[str, tuple[int | slice, bool]] = {}
+        position = 0
+        for name, length in zip(ordered, wire_lengths, strict=True):
+            if length:
+                flat_at[name] = (slice(position, position + length), True)
+                position += length
+            else:
+                flat_at[name] = (position, False)
+                position += 1
         layout = cls(
             cls=msg_cls,
             msg_id=msg_cls.id,
@@ -68,6 +80,7 @@ class MessageLayout:
             names_in_wire_order=ordered,
             array_lengths_in_wire_order=wire_lengths,
             wire_index_of_field=tuple(ordered.index(name) for name in declared),
+            flat_of_field=tuple(flat_at[name] for name in declared),
             scalar_only=not any(wire_lengths),
             char_fields=char_fields,
             declared_names=declared,
@@ -115,18 +128,9 @@ class MessageLayout:
             payload = payload + bytes(size - len(payload))  # MAVLink 2 truncated zeros
         flat = self.payload.unpack_from(payload)
         if self.scalar_only:
-            wire = flat
+            values = [flat[i] for i in self.wire_index_of_field]
         else:
-            wire = []
-            i = 0
-            for length in self.array_lengths_in_wire_order:
-                if length:
-                    wire.append(list(flat[i : i + length]))
-                    i += length
-                else:
-                    wire.append(flat[i])
-                    i += 1
-        values = [wire[i] for i in self.wire_index_of_field]
+            values = [list(flat[at]) if array else flat[at] for at, array in self.flat_of_field]
         for i in self.char_fields:
             values[i] = values[i].rstrip(b"\x00")
         return values
