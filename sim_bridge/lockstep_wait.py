@@ -48,6 +48,7 @@ class SpinWait:
         self.trial_medians_s: tuple[float, float] | None = None  # last trial: (spin, block)
         self.spun_ready = 0  # waits answered while spinning
         self.waits = 0  # waits that got a frame
+        self.already_there = 0  # of them, those whose frame had come before the wait
         self._polled: Sequence[Any] | None = None  # the readers _poll checks
         self._polled_list: list[Any] = []
         self._poll: Callable[[], list[Any]] = list
@@ -61,7 +62,11 @@ class SpinWait:
         clock = time.perf_counter
         started = clock()
         poll = self._poll_now(readers)
-        ready: list[Any] = []
+        ready = poll()
+        if ready:  # already there: neither way of waiting had a part in it, nothing to time
+            self.waits += 1
+            self.already_there += 1
+            return ready
         if self.spinning and timeout_s > 0.0:
             end = clock() + min(self.spin_s, timeout_s)
             while not ready:
@@ -81,9 +86,14 @@ class SpinWait:
         return ready
 
     def summary(self) -> str:
-        """``N waits, X % answered while spinning`` and the last trial's median waits."""
-        share = 100.0 * self.spun_ready / self.waits if self.waits else 0.0
-        text = f"{self.waits} waits, {share:.0f} % answered while spinning"
+        """How many waits, how many found their frame already there, how many of the others
+        a spin answered, and the last trial's median waits."""
+        waited = self.waits - self.already_there
+        share = 100.0 * self.spun_ready / waited if waited else 0.0
+        text = (
+            f"{self.waits} waits, {self.already_there} with the frame already there,"
+            f" {share:.0f} % of the others answered while spinning"
+        )
         if self.trial_medians_s is not None:
             spin_us, block_us = (1e6 * median for median in self.trial_medians_s)
             text += (

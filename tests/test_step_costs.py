@@ -41,7 +41,10 @@ def test_both_processes_print_their_step_costs() -> None:
         assert fcu.get(section, 0.0) > 0.0, (section, fcu)
     # and how they waited: every step's frame came after a wait of either way
     for who, steps in (("sim_bridge", sim_steps), ("fcu", fcu_steps)):
-        waits = [re.match(rf"{who}: waiting: (\d+) waits, (\d+) % answered", s) for s in sitl.lines]
+        waits = [
+            re.match(rf"{who}: waiting: (\d+) waits, \d+ with .*, (\d+) % of the others", s)
+            for s in sitl.lines
+        ]
         found_waits = [m for m in waits if m]
         assert len(found_waits) == 1, (who, sitl.lines[-8:])
         count, spun_pct = int(found_waits[0][1]), int(found_waits[0][2])
