@@ -31,12 +31,15 @@ class GuardedRecorder:
         self.error: str | None = None  # why writing stopped (a full disk ...); then all drop
         self.dropped = 0  # messages not written because of that
 
+    def _stop(self, exc: Exception) -> None:
+        self.error = f"{type(exc).__name__}: {exc}"  # the flight goes on; the log says why
+
     def _guarded(self, call: Callable[..., Any], *args: Any) -> Any:
         if self.error is None:
             try:
                 return call(*args)
-            except Exception as exc:  # the flight goes on; the log says where it stopped
-                self.error = f"{type(exc).__name__}: {exc}"
+            except Exception as exc:
+                self._stop(exc)
         self.dropped += 1
         return None
 
@@ -45,7 +48,7 @@ class GuardedRecorder:
             try:
                 return open_channel(*args)
             except Exception as exc:  # as a failed write
-                self.error = f"{type(exc).__name__}: {exc}"
+                self._stop(exc)
         return LogChannel(0)  # nothing is written to it any more
 
     # ---- the Recorder calls -----------------------------------------------------------
@@ -56,13 +59,24 @@ class GuardedRecorder:
     def json_channel(self, topic: str, schema_name: str, schema: Mapping[str, Any]) -> LogChannel:
         return self._channel(self.recorder.json_channel, topic, schema_name, schema)
 
+    # write and write_raw carry a dozen messages of every lockstep step: no _guarded call
     def write(
         self, channel: LogChannel, log_time: int, data: bytes, publish_time: int | None = None
     ) -> None:
-        self._guarded(self.recorder.write, channel, log_time, data, publish_time)
+        if self.error is None:
+            try:
+                return self.recorder.write(channel, log_time, data, publish_time)
+            except Exception as exc:
+                self._stop(exc)
+        self.dropped += 1
 
     def write_raw(self, channel: LogChannel, log_time: int, frame: bytes) -> None:
-        self._guarded(self.recorder.write_raw, channel, log_time, frame)
+        if self.error is None:
+            try:
+                return self.recorder.write_raw(channel, log_time, frame)
+            except Exception as exc:
+                self._stop(exc)
+        self.dropped += 1
 
     def raw(self, topic: str, frame: bytes, log_time: int, *, link: Mapping[str, str]) -> None:
         self._guarded(self.recorder.raw, topic, frame, log_time, link)

@@ -60,8 +60,9 @@ def _varint_field(field_number: int, value: int) -> bytes:
 
 # --- the RawFrame message ------------------------------------------------------------------
 
-# A one-byte varint covers frames shorter than 128 bytes; the common case skips the general loop.
-_SHORT_PREFIX = tuple(bytes((_DATA_TAG, n)) for n in range(128))
+# The tag and length of every frame a MAVLink link carries (at most 280 bytes, signed), made
+# once: the common case skips the general varint loop.
+_PREFIX = tuple(bytes((_DATA_TAG,)) + encode_varint(n) for n in range(512))
 
 
 def encode_raw_frame(frame: bytes) -> bytes:
@@ -71,8 +72,8 @@ def encode_raw_frame(frame: bytes) -> bytes:
     protobuf decoders accept (it never happens for a MAVLink frame, the shortest of which is 12 B).
     """
     n = len(frame)
-    if n < 128:
-        return _SHORT_PREFIX[n] + frame
+    if n < len(_PREFIX):
+        return _PREFIX[n] + frame
     return b"\x0a" + encode_varint(n) + frame
 
 

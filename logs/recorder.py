@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping
+from functools import partial
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -243,7 +244,12 @@ class Recorder:
 
     def write_raw(self, channel: LogChannel, log_time: int, frame: bytes) -> None:
         """One exact MAVLink frame on a registered raw channel."""
-        self.write(channel, log_time, encode_raw_frame(frame))
+        writer = self._writer
+        if writer is None:
+            raise RecorderClosedError(f"recorder for {self.path} is closed")
+        channel.sequence = sequence = (channel.sequence + 1) & _SEQUENCE_MASK
+        writer.add_message(channel.id, log_time, encode_raw_frame(frame), log_time, sequence)
+        self.messages += 1
         self.bytes_raw += len(frame)
 
     def mavlink(self, msg: Any, log_time: int, publish_time: int | None = None) -> None:
@@ -278,10 +284,10 @@ class Recorder:
             publish_time=publish_time,
         )
 
-    @staticmethod
-    def encode_json(obj: Mapping[str, Any]) -> bytes:
-        """``obj`` as the JSON bytes :meth:`json` logs."""
-        return orjson.dumps(obj, default=_json_default)
+    # ``obj`` as the JSON bytes :meth:`json` logs (a partial: no Python frame per message)
+    encode_json: Callable[[Mapping[str, Any]], bytes] = staticmethod(
+        partial(orjson.dumps, default=_json_default)
+    )
 
     def json_bytes(
         self,
