@@ -78,10 +78,10 @@ class GuardedRecorder:
                 self._stop(exc)
         self.dropped += 1
 
-    def raw(self, topic: str, frame: bytes, log_time: int, *, link: Mapping[str, str]) -> None:
+    def raw(self, topic: str, frame: bytes, log_time: int, link: Mapping[str, str]) -> None:
         self._guarded(self.recorder.raw, topic, frame, log_time, link)
 
-    def mavlink(self, msg: Any, log_time: int, *, publish_time: int | None = None) -> None:
+    def mavlink(self, msg: Any, log_time: int, publish_time: int | None = None) -> None:
         self._guarded(self.recorder.mavlink, msg, log_time, publish_time)
 
     def json(
