@@ -65,7 +65,6 @@ from sim_bridge.signing import KEY_LEN_B
 from sim_bridge.state import VehicleState
 from sim_bridge.statustext import StatusTexts
 from sim_bridge.step_costs import StepCosts
-from sim_bridge.truth_record import TRUTH_ARRAY_NAME, decode_truth
 from sim_bridge.vehicle import VehicleParams
 
 AUTOPILOT_COMPONENT_ID = 1  # QGC and MAVSDK only take component 1 for the autopilot (§2.1)
@@ -85,6 +84,8 @@ _POLL_S = 0.005  # longest select(): telemetry (50 Hz streams) is then at most 5
 # Telemetry, mission-protocol timeouts and failsafes run at most this often (wall time), as
 # PX4's MAVLink module does; at --speed max the loop itself turns several times as fast.
 HOUSEKEEPING_PERIOD_S = 0.001
+# lockstep datagrams read per loop turn: a step's, then the ground truth that follows it
+_HIL_DATAGRAMS_PER_TURN = 2
 # Messages of the lockstep exchange: never forwarded to a GCS (ARCHITECTURE.md routing).
 _HIL_MESSAGES = frozenset(
     {"HIL_SENSOR", "HIL_STATE_QUATERNION", "ODOMETRY", "HIL_GPS", "DEBUG_FLOAT_ARRAY"}
@@ -146,8 +147,14 @@ class FcuNode:
         signing_key: bytes | None = None,
     ) -> None:
         self.links = links
-        # ground truth: logged, never flown on (PX4 only publishes it as *_groundtruth)
-        links.hil.undecoded = frozenset({mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION})
+        # ground truth: logged, never flown on (PX4 only publishes it as *_groundtruth); the
+        # log reads the SIM_TRUTH array from its frame
+        links.hil.undecoded = frozenset(
+            {
+                mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION,
+                mavlink2.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY,
+            }
+        )
         self.system_id = system_id
         self.ltp = ltp
         self.dt_s = 1.0 / rate_hz
@@ -167,7 +174,6 @@ class FcuNode:
         self.counters = FcuCounters()
         self.costs = StepCosts()  # wall time per section of the loop, printed at exit
         self.waiter = SpinWait()  # at --speed max the simulator's next step comes within 0.2 ms
-        self._pending_truth: list[mavlink2.MAVLink_message] = []  # logged after the answer
         # the lockstep link's frames (received, sent), collected as they cross it and logged
         # after the step's answer has gone out
         self._hil_frames: tuple[list[bytes], list[bytes]] = ([], [])
@@ -364,19 +370,14 @@ class FcuNode:
             t0 = clock()
             costs.add("waiting", t0 - now)
             for link in ready:
-                # one lockstep datagram at a time: a step is answered before the ground truth
-                # that follows it is read
-                for msg in link.receive(1 if link is hil else None):
-                    try:
-                        self.dispatch(link, msg)
-                    except Exception as exc:  # a bug must not take the vehicle down
-                        self._internal_error(msg.get_type(), exc)
+                if link is hil:
+                    self._serve_hil()
+                    continue
+                for msg in link.receive():
+                    self._dispatch_guarded(link, msg)
                 t1 = clock()
-                costs.add("MAVLink parse" if link is hil else "routing", t1 - t0)
+                costs.add("routing", t1 - t0)
                 t0 = t1
-            if self._pending_usec is not None:
-                self._control_step(self._pending_usec)
-                self._pending_usec = None
             t0 = clock()
             if t0 >= next_housekeeping_s:
                 next_housekeeping_s = t0 + HOUSEKEEPING_PERIOD_S
@@ -389,11 +390,40 @@ class FcuNode:
                 costs.add("logging", clock() - t0)
         return self.counters
 
+    def _serve_hil(self) -> None:
+        """The lockstep link's datagrams, one at a time, each step answered as soon as its
+        datagram is read: at most :data:`_HIL_DATAGRAMS_PER_TURN` of them (a step's and the
+        ground truth the simulator sends after it, which is there by the time the step is
+        answered), so that the ground links and the wall-clock duties keep their turn."""
+        hil = self.links.hil
+        counters = hil.counters
+        clock = time.perf_counter
+        for _ in range(_HIL_DATAGRAMS_PER_TURN):
+            t0 = clock()
+            before = counters.rx_datagrams
+            received = hil.receive(1)
+            for msg in received:
+                self._dispatch_guarded(hil, msg)
+            self.costs.add("MAVLink parse", clock() - t0)
+            if counters.rx_datagrams == before:
+                break  # nothing (more) there
+            if self._pending_usec is not None:
+                self._control_step(self._pending_usec)
+                self._pending_usec = None
+
+    def _dispatch_guarded(self, link: UdpLink, msg: mavlink2.MAVLink_message) -> None:
+        try:
+            self.dispatch(link, msg)
+        except Exception as exc:  # a bug must not take the vehicle down
+            self._internal_error(msg.get_type(), exc)
+
     def _log_hil_frames(self) -> None:
-        """The lockstep link's frames collected since the last call, into the log."""
+        """The lockstep link's frames collected since the last call, and the ground truth
+        that some of them carry, into the log."""
         assert self.flight_log is not None
         received, sent = self._hil_frames
         self.flight_log.frames("hil", received, received=True)
+        self.flight_log.truth_frames(received)
         self.flight_log.frames("hil", sent, received=False)
         received.clear()
         sent.clear()
@@ -489,9 +519,6 @@ class FcuNode:
                     self.links.hil.send_bytes(self._last_answer)
             else:
                 self._pending_usec = msg.time_usec
-        elif kind == "DEBUG_FLOAT_ARRAY" and msg.name == TRUTH_ARRAY_NAME:
-            if self.flight_log is not None:
-                self._pending_truth.append(msg)  # off the critical path: after the answer
         elif kind not in _HIL_MESSAGES:
             self.router.learn(msg, self.links.hil)
             self._forward(self.links.hil, msg)
@@ -540,7 +567,6 @@ class FcuNode:
         log = self.flight_log
         if log is not None:
             self._log_hil_frames()
-            self._log_truth()
             if nav is not None and nav_out is not None:
                 log.step(
                     t_s,
@@ -555,14 +581,6 @@ class FcuNode:
             costs.add("logging", clock() - t3)
         if nav_out is not None:
             self._navigator_events(nav_out)
-
-    def _log_truth(self) -> None:
-        """The simulator's truth frames received since the last call, into the log."""
-        if self.flight_log is None or not self._pending_truth:
-            return
-        for msg in self._pending_truth:
-            self.flight_log.truth(msg.time_usec, decode_truth(msg.time_usec, msg.data))
-        self._pending_truth.clear()
 
     def _navigator_events(self, nav_out: NavigatorOutput) -> None:
         if nav_out.landed_state != self._reported_landed_state:
@@ -831,7 +849,6 @@ class FcuNode:
         self._report_log_failure()
         self._failsafes(now)
         if self.flight_log is not None:
-            self._log_truth()
             self.flight_log.clock(now, self.counters.stalls)
 
     def _heartbeat_if_due(self, now: float) -> None:

@@ -25,8 +25,8 @@ from logs import topics
 from logs.recorder import LogChannel, Recorder
 from sim_bridge.frames import enu_to_ned, quat_enu_flu_to_ned_frd, quat_from_euler_zyx
 from sim_bridge.signing import SETUP_SIGNING_ID, frame_message_id
-from sim_bridge.state import VehicleState
-from sim_bridge.truth_record import TruthSample
+from sim_bridge.state import Vec3, VehicleState
+from sim_bridge.truth_record import TruthSample, encode_truth, truth_from_frame
 
 _LOOP_TOPICS = tuple(topics.TOPIC_CTRL_PREFIX + loop for loop in ("xy", "z", "yaw"))
 _LOOP_SCHEMAS = tuple(rec.LOOP_SCHEMAS[loop] for loop in ("xy", "z", "yaw"))
@@ -43,11 +43,11 @@ _NOT_DECODED = frozenset(
 _NEVER_LOGGED = frozenset({"SETUP_SIGNING"})
 
 
-def _pose_ned(state: VehicleState) -> tuple[list[float], list[float]]:
-    """(translation NED, rotation x y z w NED/FRD) of ``state`` for Foxglove."""
-    phi, theta, psi = state.euler_rad
+def _pose_ned(pos_enu_m: Vec3, euler_rad: Vec3) -> tuple[list[float], list[float]]:
+    """(translation NED, rotation x y z w NED/FRD) of a pose for Foxglove."""
+    phi, theta, psi = euler_rad
     w, x, y, z = quat_enu_flu_to_ned_frd(quat_from_euler_zyx(phi, theta, psi))
-    return list(enu_to_ned(state.pos_enu_m)), [x, y, z, w]
+    return list(enu_to_ned(pos_enu_m)), [x, y, z, w]
 
 
 class FlightLog:
@@ -58,6 +58,8 @@ class FlightLog:
         self._udp = dict(udp_ports)
         self._raw_channels: dict[tuple[str, bool], LogChannel] = {}
         self._json_channels: dict[str, LogChannel] = {}  # the topics written at every step
+        self._ctrl_channels: tuple[LogChannel, ...] = ()  # ref, xy, z, yaw (opened when used)
+        self._feso_channels: tuple[LogChannel, ...] = ()  # x, y, z, yaw
         self._encode = Recorder.encode_json
         self.time_usec = 0
         self._next_tf_usec = 0
@@ -105,12 +107,8 @@ class FlightLog:
 
     def frames(self, link: str, frames: Iterable[bytes], *, received: bool) -> None:
         """:meth:`frame` of several frames that crossed ``link`` in the same direction."""
-        channel = self._raw_channel(link, received)
-        log_time = self._log_time()
-        write_raw = self.recorder.write_raw
-        for frame in frames:
-            if frame_message_id(frame) != SETUP_SIGNING_ID:
-                write_raw(channel, log_time, frame)
+        logged = [frame for frame in frames if frame_message_id(frame) != SETUP_SIGNING_ID]
+        self.recorder.write_raw_many(self._raw_channel(link, received), self._log_time(), logged)
 
     def message(self, msg: mavlink2.MAVLink_message) -> None:
         """A decoded message (received, or sent on a ground link), except the lockstep ones."""
@@ -135,57 +133,85 @@ class FlightLog:
         self.time_usec = time_usec
         log_time = self._log_time()
         r = self.recorder
-        write, encode, channel = r.write, self._encode, self._json_channel
+        encode = self._encode
         control = out.control
         if reference is not None and control is not None:
-            write(
-                channel("/fcu/ctrl/ref", "mars.fcu.Reference", rec.REFERENCE_SCHEMA),
-                log_time,
-                encode(rec.reference_record(t_s, time_usec, reference)),
-            )
+            ref_channel, *loop_channels = self._ctrl_channels or self._open_ctrl_channels()
             flat = controller if isinstance(controller, FlatController) else None
             trace = flat.trace if flat is not None else None
             records = rec.loop_records(
                 t_s, time_usec, controller_name, nav, control, out.commands, trace
             )
-            for topic, record, schema in zip(_LOOP_TOPICS, records, _LOOP_SCHEMAS):
-                write(channel(topic, schema["title"], schema), log_time, encode(record))
+            messages = [(ref_channel, encode(rec.reference_record(t_s, time_usec, reference)))]
+            messages += zip(loop_channels, map(encode, records))
             if flat is not None:
-                for axis, record in rec.observer_records(t_s, time_usec, flat, control).items():
-                    write(
-                        channel(
-                            topics.TOPIC_FESO_PREFIX + axis,
-                            "mars.fcu.Observer",
-                            rec.OBSERVER_SCHEMA,
-                        ),
-                        log_time,
-                        encode(record),
-                    )
+                observers = rec.observer_records(t_s, time_usec, flat, control)
+                feso_channels = self._feso_channels or self._open_feso_channels()
+                messages += zip(feso_channels, map(encode, observers.values()))
+            r.write_many(log_time, messages)
         if time_usec >= self._next_tf_usec:
             self._next_tf_usec = time_usec + TF_PERIOD_USEC
-            self._transform(fox.FRAME_BASE_FRD_EST, topics.TOPIC_POSE_EST, nav)
+            pose = _pose_ned(nav.pos_enu_m, nav.euler_rad)
+            self._transform(fox.FRAME_BASE_FRD_EST, topics.TOPIC_POSE_EST, pose)
         r.maybe_flush(log_time)
 
-    def truth(self, time_usec: int, sample: TruthSample) -> None:
-        """The simulator's ground truth and applied gust for one step."""
-        self._write_truth(time_usec, sample)
+    def _open_ctrl_channels(self) -> tuple[LogChannel, ...]:
+        """``/fcu/ctrl/ref`` and the loops' channels, registered at the first control step."""
+        channel = self._json_channel
+        ref = channel("/fcu/ctrl/ref", "mars.fcu.Reference", rec.REFERENCE_SCHEMA)
+        loops = [
+            channel(t, schema["title"], schema) for t, schema in zip(_LOOP_TOPICS, _LOOP_SCHEMAS)
+        ]
+        self._ctrl_channels = (ref, *loops)
+        return self._ctrl_channels
 
-    def _write_truth(self, time_usec: int, sample: TruthSample) -> None:
-        log_time = topics.log_time_ns(time_usec)
-        truth, gust = rec.truth_records(time_usec, sample)
-        write, encode, channel = self.recorder.write, self._encode, self._json_channel
-        write(
-            channel(topics.TOPIC_TRUTH, "mars.sim.TruthState", rec.TRUTH_SCHEMA),
-            log_time,
-            encode(truth),
+    def _open_feso_channels(self) -> tuple[LogChannel, ...]:
+        """The observers' channels (flat controllers only), in ``observer_records`` order."""
+        self._feso_channels = tuple(
+            self._json_channel(
+                topics.TOPIC_FESO_PREFIX + axis, "mars.fcu.Observer", rec.OBSERVER_SCHEMA
+            )
+            for axis in rec.OBSERVER_AXES
         )
-        write(channel(topics.TOPIC_GUST, "mars.sim.Gust", rec.GUST_SCHEMA), log_time, encode(gust))
+        return self._feso_channels
+
+    def truth(self, time_usec: int, sample: TruthSample) -> None:
+        """The simulator's ground truth and applied gust for one step (the in-process runner)."""
+        self._write_truth(time_usec, encode_truth(sample))
+
+    def truth_frames(self, frames: Iterable[bytes]) -> None:
+        """The ground truth of the ``SIM_TRUTH`` frames among ``frames`` (the lockstep link's,
+        as they crossed it; the others are left to :meth:`frames`)."""
+        for frame in frames:
+            found = truth_from_frame(frame)
+            if found is not None:
+                self._write_truth(*found)
+
+    def _write_truth(self, time_usec: int, values: Sequence[float]) -> None:
+        log_time = topics.log_time_ns(time_usec)
+        truth, gust = rec.truth_records(time_usec, values)
+        encode, channel = self._encode, self._json_channel
+        self.recorder.write_many(
+            log_time,
+            [
+                (
+                    channel(topics.TOPIC_TRUTH, "mars.sim.TruthState", rec.TRUTH_SCHEMA),
+                    encode(truth),
+                ),
+                (channel(topics.TOPIC_GUST, "mars.sim.Gust", rec.GUST_SCHEMA), encode(gust)),
+            ],
+        )
         if time_usec >= self._next_truth_tf_usec:
             self._next_truth_tf_usec = time_usec + TF_PERIOD_USEC
-            self._transform(fox.FRAME_BASE_FRD, topics.TOPIC_POSE_TRUTH, sample.state, time_usec)
+            pose = _pose_ned((values[2], values[3], values[4]), (values[8], values[9], values[10]))
+            self._transform(fox.FRAME_BASE_FRD, topics.TOPIC_POSE_TRUTH, pose, time_usec)
 
     def _transform(
-        self, child: str, pose_topic: str, state: VehicleState, time_usec: int | None = None
+        self,
+        child: str,
+        pose_topic: str,
+        pose: tuple[list[float], list[float]],
+        time_usec: int | None = None,
     ) -> None:
         stamp_usec = self.time_usec if time_usec is None else time_usec
         log_time = topics.log_time_ns(stamp_usec)
@@ -198,7 +224,7 @@ class FlightLog:
                 schema_name=fox.SCHEMA_FRAME_TRANSFORM,
                 schema=fox.FRAME_TRANSFORM_SCHEMA,
             )
-        translation, rotation = _pose_ned(state)
+        translation, rotation = pose
         self.recorder.json(
             topics.TOPIC_TF,
             fox.frame_transform(log_time, fox.FRAME_MAP_NED, child, translation, rotation),

@@ -19,7 +19,6 @@ from fcu.flat_controller import FlatController, FlatTrace
 from fcu.reference import FlatReference
 from sim_bridge.actuators import ActuatorCommands
 from sim_bridge.state import VehicleState
-from sim_bridge.truth_record import TruthSample
 
 Record = dict[str, Any]
 
@@ -98,15 +97,6 @@ STATE_FIELDS = {
     "euler_rad": "vec3",
     "euler_rate_rad_s": "vec3",
 }
-
-
-def _state(state: VehicleState) -> Record:
-    return {
-        "pos_enu_m": list(state.pos_enu_m),
-        "vel_enu_mps": list(state.vel_enu_mps),
-        "euler_rad": list(state.euler_rad),
-        "euler_rate_rad_s": list(state.euler_rate_rad_s),
-    }
 
 
 # ---- what it computed and commanded, one record per loop ------------------------------------
@@ -247,6 +237,9 @@ OBSERVER_SCHEMA = object_schema(
 )
 
 
+OBSERVER_AXES = ("x", "y", "z", "yaw")  # the keys of observer_records, in order
+
+
 def observer_records(
     t_s: float, time_usec: int, controller: FlatController, out: ControlOutput
 ) -> dict[str, Record]:
@@ -254,11 +247,11 @@ def observer_records(
     the innovation and the lumped disturbance estimate at acceleration level."""
     estimate = out.disturbance_acc_enu_mps2 or (0.0, 0.0, 0.0)
     records: dict[str, Record] = {}
-    for axis, observer, disturbance in (
-        ("x", controller.obs_x, estimate[0]),
-        ("y", controller.obs_y, estimate[1]),
-        ("z", controller.obs_z, estimate[2]),
-        ("yaw", controller.obs_yaw, controller.obs_yaw.estimate[2]),
+    for axis, observer, disturbance in zip(
+        OBSERVER_AXES,
+        (controller.obs_x, controller.obs_y, controller.obs_z, controller.obs_yaw),
+        (estimate[0], estimate[1], estimate[2], controller.obs_yaw.estimate[2]),
+        strict=True,
     ):
         state = observer.estimate
         records[axis] = {
@@ -294,21 +287,28 @@ GUST_SCHEMA = object_schema(
 )
 
 
-def truth_records(time_usec: int, sample: TruthSample) -> tuple[Record, Record]:
-    """(``/sim/truth/state``, ``/sim/env/gust``); ``t_s`` is the simulator's flight clock."""
-    stamp = _stamp(sample.flight_time_s, time_usec)
+def truth_records(time_usec: int, v: Sequence[float]) -> tuple[Record, Record]:
+    """(``/sim/truth/state``, ``/sim/env/gust``) of a ``SIM_TRUTH`` array's first
+    ``TRUTH_FIELDS`` values (the layout of :func:`~sim_bridge.truth_record.encode_truth`);
+    ``t_s`` is the simulator's flight clock."""
+    disturbance = [v[24], v[25], v[26]]
     truth = {
-        **stamp,
-        "step": sample.step,
-        **_state(sample.state),
-        "rotor_commands": list(sample.rotor_commands),
-        "disturbance_acc_enu_mps2": list(sample.disturbance_acc_enu_mps2),
+        "t_s": v[1],
+        "time_usec": time_usec,
+        "step": int(v[0]),
+        "pos_enu_m": [v[2], v[3], v[4]],
+        "vel_enu_mps": [v[5], v[6], v[7]],
+        "euler_rad": [v[8], v[9], v[10]],
+        "euler_rate_rad_s": [v[11], v[12], v[13]],
+        "rotor_commands": [v[14], v[15], v[16], v[17]],
+        "disturbance_acc_enu_mps2": disturbance,
     }
     gust = {
-        **stamp,
-        "wind_enu_mps": list(sample.wind_enu_mps),
-        "wind_raw_enu_mps": list(sample.wind_raw_enu_mps),
-        "disturbance_acc_enu_mps2": list(sample.disturbance_acc_enu_mps2),
+        "t_s": v[1],
+        "time_usec": time_usec,
+        "wind_enu_mps": [v[18], v[19], v[20]],
+        "wind_raw_enu_mps": [v[21], v[22], v[23]],
+        "disturbance_acc_enu_mps2": disturbance,
     }
     return truth, gust
 

@@ -145,24 +145,18 @@ class FastWriter(Writer):
     def add_message(
         self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0
     ) -> None:
+        header = _HEADER.pack(
+            _MESSAGE_OPCODE, _FIXED_LEN + len(data), channel_id, sequence, log_time, publish_time
+        )  # first: a bad argument raises before anything of the message is written
         buffer = self._buffer
         offset = buffer.tell()
+        buffer.write(header)
+        buffer.write(data)
         index = self._builder.message_indices.get(channel_id)
         if index is None:
             index = self._builder.message_indices[channel_id] = PackedMessageIndex(
                 channel_id=channel_id, records=[]
             )
         index.records.append((log_time, offset))
-        buffer.write(
-            _HEADER.pack(
-                _MESSAGE_OPCODE,
-                _FIXED_LEN + len(data),
-                channel_id,
-                sequence,
-                log_time,
-                publish_time,
-            )
-        )
-        buffer.write(data)
         if offset + _RECORD_OVERHEAD + len(data) > self._chunk_size:  # as the official writer
             self._finalize()

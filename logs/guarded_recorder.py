@@ -15,7 +15,7 @@ the queue and the polls between its batches cost about 25 us a step and bought n
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from logs.recorder import LogChannel, Recorder
@@ -77,6 +77,24 @@ class GuardedRecorder:
             except Exception as exc:
                 self._stop(exc)
         self.dropped += 1
+
+    def write_many(self, log_time: int, messages: Sequence[tuple[LogChannel, bytes]]) -> None:
+        self._many(self.recorder.write_many, log_time, messages)
+
+    def write_raw_many(self, channel: LogChannel, log_time: int, frames: Sequence[bytes]) -> None:
+        self._many(self.recorder.write_raw_many, channel, log_time, frames)
+
+    def _many(self, call: Callable[..., None], *args: Any) -> None:
+        """A ``write_*_many`` call: what it did not write when it failed is dropped."""
+        batch = len(args[-1])
+        if self.error is None:
+            before = self.recorder.messages
+            try:
+                return call(*args)
+            except Exception as exc:
+                self._stop(exc)
+            batch -= self.recorder.messages - before
+        self.dropped += batch
 
     def raw(self, topic: str, frame: bytes, log_time: int, link: Mapping[str, str]) -> None:
         self._guarded(self.recorder.raw, topic, frame, log_time, link)

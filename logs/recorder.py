@@ -18,7 +18,7 @@ nothing, instead of testing a flag at every call.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from functools import partial
 from pathlib import Path
 from typing import Any, Protocol
@@ -91,6 +91,12 @@ class LogRecorder(Protocol):
     ) -> None: ...
 
     def write_raw(self, channel: LogChannel, log_time: int, frame: bytes) -> None: ...
+
+    def write_many(self, log_time: int, messages: Sequence[tuple[LogChannel, bytes]]) -> None: ...
+
+    def write_raw_many(
+        self, channel: LogChannel, log_time: int, frames: Sequence[bytes]
+    ) -> None: ...
 
     def attach(self, name: str, data: bytes, media_type: str, log_time: int) -> None: ...
 
@@ -251,6 +257,30 @@ class Recorder:
         writer.add_message(channel.id, log_time, encode_raw_frame(frame), log_time, sequence)
         self.messages += 1
         self.bytes_raw += len(frame)
+
+    def write_many(self, log_time: int, messages: Sequence[tuple[LogChannel, bytes]]) -> None:
+        """:meth:`write` of several messages of the same ``log_time`` (a control step's), in
+        order; ``messages`` counts those written if one fails."""
+        writer = self._writer
+        if writer is None:
+            raise RecorderClosedError(f"recorder for {self.path} is closed")
+        add = writer.add_message
+        for channel, data in messages:
+            channel.sequence = sequence = (channel.sequence + 1) & _SEQUENCE_MASK
+            add(channel.id, log_time, data, log_time, sequence)
+            self.messages += 1
+
+    def write_raw_many(self, channel: LogChannel, log_time: int, frames: Sequence[bytes]) -> None:
+        """:meth:`write_raw` of several frames that crossed one link at ``log_time``."""
+        writer = self._writer
+        if writer is None:
+            raise RecorderClosedError(f"recorder for {self.path} is closed")
+        add = writer.add_message
+        for frame in frames:
+            channel.sequence = sequence = (channel.sequence + 1) & _SEQUENCE_MASK
+            add(channel.id, log_time, encode_raw_frame(frame), log_time, sequence)
+            self.messages += 1
+            self.bytes_raw += len(frame)
 
     def mavlink(self, msg: Any, log_time: int, publish_time: int | None = None) -> None:
         """Log a decoded pymavlink message on ``/mavlink/<src sys>/<src comp>/<TYPE>`` as JSON,
@@ -487,6 +517,12 @@ class NullRecorder:
         pass
 
     def write_raw(self, channel: LogChannel, log_time: int, frame: bytes) -> None:
+        pass
+
+    def write_many(self, log_time: int, messages: Sequence[tuple[LogChannel, bytes]]) -> None:
+        pass
+
+    def write_raw_many(self, channel: LogChannel, log_time: int, frames: Sequence[bytes]) -> None:
         pass
 
     def attach(

@@ -1,22 +1,25 @@
 """Ground truth and the applied gust, carried from the simulator to the FCU's log.
 
 When the run is logged, the simulator adds one ``DEBUG_FLOAT_ARRAY`` named ``SIM_TRUTH`` to
-each step's HIL datagram, so the FCU's single MCAP file holds what really happened next to
+each step's ground-truth datagram, so the FCU's single MCAP file holds what really happened next to
 what the controller believed (LOGGING.md: one file per run). The layout is fixed here and
-read back by :func:`decode_truth`; values travel as float32 (0.1 mm at 1 km).
+read back from the frame by :func:`truth_from_frame`; values travel as float32 (0.1 mm at
+1 km).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
+from pymavlink.dialects.v20 import common as mavlink2
+
+from sim_bridge.mavlink_codec import layout_of
 from sim_bridge.state import Vec3, VehicleState
 
 TRUTH_ARRAY_NAME = "SIM_TRUTH"
 TRUTH_ARRAY_ID = 25  # the simulator's component id, so a reader can tell it from others
 DEBUG_ARRAY_LEN = 58  # DEBUG_FLOAT_ARRAY.data is float[58]
-_FIELDS = 27  # step, flight time, 12 states, 4 commands, 3 x 3 wind and disturbance
+TRUTH_FIELDS = 27  # step, flight time, 12 states, 4 commands, 3 x 3 wind and disturbance
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,23 +53,33 @@ def encode_truth(sample: TruthSample) -> list[float]:
     return values + [0.0] * (DEBUG_ARRAY_LEN - len(values))
 
 
-def decode_truth(time_usec: int, data: Sequence[float]) -> TruthSample:
-    """The sample a ``SIM_TRUTH`` array carries; ValueError if it is too short."""
-    if len(data) < _FIELDS:
-        raise ValueError(f"SIM_TRUTH needs {_FIELDS} values, got {len(data)}")
-    v = [float(x) for x in data[:_FIELDS]]
-    return TruthSample(
-        step=int(v[0]),
-        flight_time_s=v[1],
-        state=VehicleState(
-            time_usec * 1e-6,
-            (v[2], v[3], v[4]),
-            (v[5], v[6], v[7]),
-            (v[8], v[9], v[10]),
-            (v[11], v[12], v[13]),
-        ),
-        rotor_commands=(v[14], v[15], v[16], v[17]),
-        wind_enu_mps=(v[18], v[19], v[20]),
-        wind_raw_enu_mps=(v[21], v[22], v[23]),
-        disturbance_acc_enu_mps2=(v[24], v[25], v[26]),
-    )
+# DEBUG_FLOAT_ARRAY on the wire (pymavlink's layout): time_usec, array_id, name[10], and the
+# extension field data[58] (whose trailing zeros MAVLink 2 truncates)
+_ARRAY = layout_of(mavlink2.MAVLink_debug_float_array_message)
+if _ARRAY.names_in_wire_order != ("time_usec", "array_id", "name", "data"):
+    raise RuntimeError(f"DEBUG_FLOAT_ARRAY is laid out as {_ARRAY.names_in_wire_order}")
+_PAYLOAD = _ARRAY.payload
+_NAME_AT = 2  # index of ``name`` in the unpacked payload; ``data`` follows it
+_TRUTH_NAME_B = TRUTH_ARRAY_NAME.encode("ascii")
+_V2_HEADER_LEN = 10  # a MAVLink 2 frame's payload starts here (its length is byte 1)
+
+
+def truth_from_frame(frame: bytes) -> tuple[int, tuple[float, ...]] | None:
+    """``(time_usec, the TRUTH_FIELDS values)`` of a ``SIM_TRUTH`` DEBUG_FLOAT_ARRAY frame (a
+    whole, CRC-checked MAVLink 2 frame, signed or not), None for any other frame.
+
+    The FCU logs the truth from the frame it already keeps for the raw log, without decoding a
+    message object: the same float32 values, read with pymavlink's own payload layout."""
+    if (
+        len(frame) < _V2_HEADER_LEN
+        or frame[0] != mavlink2.PROTOCOL_MARKER_V2
+        or frame[7] | (frame[8] << 8) | (frame[9] << 16) != _ARRAY.msg_id
+    ):
+        return None
+    payload = frame[_V2_HEADER_LEN : _V2_HEADER_LEN + frame[1]]
+    if len(payload) < _PAYLOAD.size:
+        payload += bytes(_PAYLOAD.size - len(payload))  # MAVLink 2 truncated zeros
+    values = _PAYLOAD.unpack_from(payload)
+    if values[_NAME_AT].rstrip(b"\x00") != _TRUTH_NAME_B:
+        return None
+    return values[0], values[_NAME_AT + 1 : _NAME_AT + 1 + TRUTH_FIELDS]

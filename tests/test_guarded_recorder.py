@@ -21,8 +21,10 @@ def _messages(path: Path) -> list[tuple[str, int, int, bytes]]:
 
 
 def _write(recorder: Recorder | GuardedRecorder, steps: int) -> None:
-    """Both ways in: by topic (json, raw) and by channel handle (write, write_raw)."""
+    """Every way in: by topic (json, raw), by channel handle (write, write_raw) and in
+    batches (write_many, write_raw_many)."""
     channel = recorder.json_channel("/b", "t", SCHEMA)
+    batch = [recorder.json_channel(topic, "t", SCHEMA) for topic in ("/c", "/d")]
     raw = recorder.raw_channel("/mavlink/raw/fcu_to_sim", {"link": "hil"})
     for k in range(steps):
         recorder.json(
@@ -31,6 +33,8 @@ def _write(recorder: Recorder | GuardedRecorder, steps: int) -> None:
         recorder.raw("/mavlink/raw/sim_to_fcu", bytes([0xFD, k % 256]), 1000 * k, link={})
         recorder.write(channel, 1000 * k, b'{"k":%d}' % k)
         recorder.write_raw(raw, 1000 * k + 1, bytes([0xFD, 1, k % 256]))
+        recorder.write_many(1000 * k + 2, [(c, b'{"c":%d}' % k) for c in batch])
+        recorder.write_raw_many(raw, 1000 * k + 3, [bytes([0xFD, 2, k % 256]), b"\xfd\x03"])
         recorder.maybe_flush(1000 * k)
 
 
@@ -42,9 +46,9 @@ def test_it_writes_what_a_plain_recorder_writes(tmp_path: Path) -> None:
     _write(guarded, 5000)
     guarded.close()
     want, got = _messages(tmp_path / "plain.mcap"), _messages(tmp_path / "guarded.mcap")
-    assert len(got) == 4 * 5000
+    assert len(got) == 8 * 5000
     assert got == want  # topics, times, sequence numbers, bytes
-    assert (guarded.error, guarded.dropped, guarded.messages) == (None, 0, 4 * 5000)
+    assert (guarded.error, guarded.dropped, guarded.messages) == (None, 0, 8 * 5000)
 
 
 def test_a_failing_write_stops_the_log_once_without_raising(tmp_path: Path) -> None:
@@ -66,3 +70,17 @@ def test_a_failing_write_stops_the_log_once_without_raising(tmp_path: Path) -> N
 def test_it_takes_every_call_of_a_recorder() -> None:
     protocol = {name for name in vars(LogRecorder) if not name.startswith("_")}
     assert protocol <= set(dir(GuardedRecorder)), protocol - set(dir(GuardedRecorder))
+
+
+def test_a_batch_that_fails_part_way_drops_only_what_it_did_not_write(tmp_path: Path) -> None:
+    recorder = Recorder(tmp_path / "x.mcap", metadata=META)
+    guarded = GuardedRecorder(recorder)
+    a, b, c = (guarded.json_channel(topic, "t", SCHEMA) for topic in ("/a", "/b", "/c"))
+    # the second message is not bytes: the writer raises there, after writing the first
+    guarded.write_many(7, [(a, b"{}"), (b, 12345), (c, b"{}")])  # type: ignore[list-item]
+    assert guarded.error is not None and "TypeError" in guarded.error
+    assert guarded.dropped == 2, guarded.dropped  # the failed message and the one after it
+    guarded.write_raw_many(guarded.raw_channel("/mavlink/raw/x", {}), 8, [b"\xfd", b"\xfd"])
+    assert guarded.dropped == 4, guarded.dropped  # a later batch drops whole
+    guarded.close()
+    assert [(topic, t) for topic, t, _, _ in _messages(tmp_path / "x.mcap")] == [("/a", 7)]
