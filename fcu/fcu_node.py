@@ -84,8 +84,6 @@ _POLL_S = 0.005  # longest select(): telemetry (50 Hz streams) is then at most 5
 # Telemetry, mission-protocol timeouts and failsafes run at most this often (wall time), as
 # PX4's MAVLink module does; at --speed max the loop itself turns several times as fast.
 HOUSEKEEPING_PERIOD_S = 0.001
-# lockstep datagrams read per loop turn: a step's, then the ground truth that follows it
-_HIL_DATAGRAMS_PER_TURN = 2
 # Messages of the lockstep exchange: never forwarded to a GCS (ARCHITECTURE.md routing).
 _HIL_MESSAGES = frozenset(
     {"HIL_SENSOR", "HIL_STATE_QUATERNION", "ODOMETRY", "HIL_GPS", "DEBUG_FLOAT_ARRAY"}
@@ -370,14 +368,19 @@ class FcuNode:
             t0 = clock()
             costs.add("waiting", t0 - now)
             for link in ready:
-                if link is hil:
-                    self._serve_hil()
-                    continue
-                for msg in link.receive():
-                    self._dispatch_guarded(link, msg)
+                # one lockstep datagram at a time: a step is answered before the ground truth
+                # that follows it is read
+                for msg in link.receive(1 if link is hil else None):
+                    try:
+                        self.dispatch(link, msg)
+                    except Exception as exc:  # a bug must not take the vehicle down
+                        self._internal_error(msg.get_type(), exc)
                 t1 = clock()
-                costs.add("routing", t1 - t0)
+                costs.add("MAVLink parse" if link is hil else "routing", t1 - t0)
                 t0 = t1
+            if self._pending_usec is not None:
+                self._control_step(self._pending_usec)
+                self._pending_usec = None
             t0 = clock()
             if t0 >= next_housekeeping_s:
                 next_housekeeping_s = t0 + HOUSEKEEPING_PERIOD_S
@@ -389,33 +392,6 @@ class FcuNode:
                 self._log_hil_frames()
                 costs.add("logging", clock() - t0)
         return self.counters
-
-    def _serve_hil(self) -> None:
-        """The lockstep link's datagrams, one at a time, each step answered as soon as its
-        datagram is read: at most :data:`_HIL_DATAGRAMS_PER_TURN` of them (a step's and the
-        ground truth the simulator sends after it, which is there by the time the step is
-        answered), so that the ground links and the wall-clock duties keep their turn."""
-        hil = self.links.hil
-        counters = hil.counters
-        clock = time.perf_counter
-        for _ in range(_HIL_DATAGRAMS_PER_TURN):
-            t0 = clock()
-            before = counters.rx_datagrams
-            received = hil.receive(1)
-            for msg in received:
-                self._dispatch_guarded(hil, msg)
-            self.costs.add("MAVLink parse", clock() - t0)
-            if counters.rx_datagrams == before:
-                break  # nothing (more) there
-            if self._pending_usec is not None:
-                self._control_step(self._pending_usec)
-                self._pending_usec = None
-
-    def _dispatch_guarded(self, link: UdpLink, msg: mavlink2.MAVLink_message) -> None:
-        try:
-            self.dispatch(link, msg)
-        except Exception as exc:  # a bug must not take the vehicle down
-            self._internal_error(msg.get_type(), exc)
 
     def _log_hil_frames(self) -> None:
         """The lockstep link's frames collected since the last call, and the ground truth

@@ -361,6 +361,7 @@ def test_two_instances_side_by_side() -> None:
             gcs = GroundStation(sitl)
             hb = gcs.wait_heartbeat()
             assert hb.get_srcSystem() == sitl.sysid
+            gcs.wait_armable()  # the pre-arm health bit: this vehicle's simulator data came
             assert gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
             gcs.wait("HEARTBEAT", armed, timeout_s=5.0, what=f"vehicle {sitl.sysid} armed")
             gcs.close()

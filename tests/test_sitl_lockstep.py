@@ -142,6 +142,9 @@ def test_fcu_reports_simulator_loss_and_disarms_on_the_ground() -> None:
     gcs = GroundStation(handle)  # type: ignore[arg-type]
     try:
         gcs.wait_heartbeat()
+        # as QGroundControl and MAVSDK: arm once the pre-arm health bit says the simulator's
+        # data has come (the FCU's first heartbeat can come before the first step)
+        gcs.wait_armable()
         assert gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
         sim.process.send_signal(signal.SIGSTOP)
         frozen_at = time.monotonic()
