@@ -59,25 +59,15 @@ class GuardedRecorder:
     def json_channel(self, topic: str, schema_name: str, schema: Mapping[str, Any]) -> LogChannel:
         return self._channel(self.recorder.json_channel, topic, schema_name, schema)
 
-    # write and write_raw carry a dozen messages of every lockstep step: no _guarded call
     def write(
         self, channel: LogChannel, log_time: int, data: bytes, publish_time: int | None = None
     ) -> None:
-        if self.error is None:
-            try:
-                return self.recorder.write(channel, log_time, data, publish_time)
-            except Exception as exc:
-                self._stop(exc)
-        self.dropped += 1
+        self._guarded(self.recorder.write, channel, log_time, data, publish_time)
 
     def write_raw(self, channel: LogChannel, log_time: int, frame: bytes) -> None:
-        if self.error is None:
-            try:
-                return self.recorder.write_raw(channel, log_time, frame)
-            except Exception as exc:
-                self._stop(exc)
-        self.dropped += 1
+        self._guarded(self.recorder.write_raw, channel, log_time, frame)
 
+    # the lockstep steps' messages come in batches (write_many, write_raw_many)
     def write_many(self, log_time: int, messages: Sequence[tuple[LogChannel, bytes]]) -> None:
         self._many(self.recorder.write_many, log_time, messages)
 
