@@ -23,9 +23,10 @@ from fcu.reference import FlatReference
 from logs import foxglove_schemas as fox
 from logs import topics
 from logs.recorder import LogChannel, Recorder
+from sim_bridge import truth_record as tr
 from sim_bridge.frames import enu_to_ned, quat_enu_flu_to_ned_frd, quat_from_euler_zyx
 from sim_bridge.signing import SETUP_SIGNING_ID, frame_message_id
-from sim_bridge.state import Vec3, VehicleState
+from sim_bridge.state import VehicleState
 from sim_bridge.truth_record import TruthSample, encode_truth, truth_from_frame
 
 _LOOP_TOPICS = tuple(topics.TOPIC_CTRL_PREFIX + loop for loop in ("xy", "z", "yaw"))
@@ -43,7 +44,9 @@ _NOT_DECODED = frozenset(
 _NEVER_LOGGED = frozenset({"SETUP_SIGNING"})
 
 
-def _pose_ned(pos_enu_m: Vec3, euler_rad: Vec3) -> tuple[list[float], list[float]]:
+def _pose_ned(
+    pos_enu_m: Sequence[float], euler_rad: Sequence[float]
+) -> tuple[list[float], list[float]]:
     """(translation NED, rotation x y z w NED/FRD) of a pose for Foxglove."""
     phi, theta, psi = euler_rad
     w, x, y, z = quat_enu_flu_to_ned_frd(quat_from_euler_zyx(phi, theta, psi))
@@ -203,7 +206,7 @@ class FlightLog:
         )
         if time_usec >= self._next_truth_tf_usec:
             self._next_truth_tf_usec = time_usec + TF_PERIOD_USEC
-            pose = _pose_ned((values[2], values[3], values[4]), (values[8], values[9], values[10]))
+            pose = _pose_ned(values[tr.POS_ENU_M], values[tr.EULER_RAD])
             self._transform(fox.FRAME_BASE_FRD, topics.TOPIC_POSE_TRUTH, pose, time_usec)
 
     def _transform(

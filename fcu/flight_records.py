@@ -17,6 +17,7 @@ from typing import Any
 from fcu.control_types import ControlOutput
 from fcu.flat_controller import FlatController, FlatTrace
 from fcu.reference import FlatReference
+from sim_bridge import truth_record as tr
 from sim_bridge.actuators import ActuatorCommands
 from sim_bridge.state import VehicleState
 
@@ -288,26 +289,25 @@ GUST_SCHEMA = object_schema(
 
 
 def truth_records(time_usec: int, v: Sequence[float]) -> tuple[Record, Record]:
-    """(``/sim/truth/state``, ``/sim/env/gust``) of a ``SIM_TRUTH`` array's first
-    ``TRUTH_FIELDS`` values (the layout of :func:`~sim_bridge.truth_record.encode_truth`);
-    ``t_s`` is the simulator's flight clock."""
-    disturbance = [v[24], v[25], v[26]]
+    """(``/sim/truth/state``, ``/sim/env/gust``) of a ``SIM_TRUTH`` array's values (laid out
+    as :mod:`sim_bridge.truth_record` declares); ``t_s`` is the simulator's flight clock."""
+    disturbance = list(v[tr.DISTURBANCE_ACC_ENU_MPS2])
     truth = {
-        "t_s": v[1],
+        "t_s": v[tr.FLIGHT_TIME_S],
         "time_usec": time_usec,
-        "step": int(v[0]),
-        "pos_enu_m": [v[2], v[3], v[4]],
-        "vel_enu_mps": [v[5], v[6], v[7]],
-        "euler_rad": [v[8], v[9], v[10]],
-        "euler_rate_rad_s": [v[11], v[12], v[13]],
-        "rotor_commands": [v[14], v[15], v[16], v[17]],
+        "step": int(v[tr.STEP]),
+        "pos_enu_m": list(v[tr.POS_ENU_M]),
+        "vel_enu_mps": list(v[tr.VEL_ENU_MPS]),
+        "euler_rad": list(v[tr.EULER_RAD]),
+        "euler_rate_rad_s": list(v[tr.EULER_RATE_RAD_S]),
+        "rotor_commands": list(v[tr.ROTOR_COMMANDS]),
         "disturbance_acc_enu_mps2": disturbance,
     }
     gust = {
-        "t_s": v[1],
+        "t_s": v[tr.FLIGHT_TIME_S],
         "time_usec": time_usec,
-        "wind_enu_mps": [v[18], v[19], v[20]],
-        "wind_raw_enu_mps": [v[21], v[22], v[23]],
+        "wind_enu_mps": list(v[tr.WIND_ENU_MPS]),
+        "wind_raw_enu_mps": list(v[tr.WIND_RAW_ENU_MPS]),
         "disturbance_acc_enu_mps2": disturbance,
     }
     return truth, gust

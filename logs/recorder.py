@@ -250,13 +250,7 @@ class Recorder:
 
     def write_raw(self, channel: LogChannel, log_time: int, frame: bytes) -> None:
         """One exact MAVLink frame on a registered raw channel."""
-        writer = self._writer
-        if writer is None:
-            raise RecorderClosedError(f"recorder for {self.path} is closed")
-        channel.sequence = sequence = (channel.sequence + 1) & _SEQUENCE_MASK
-        writer.add_message(channel.id, log_time, encode_raw_frame(frame), log_time, sequence)
-        self.messages += 1
-        self.bytes_raw += len(frame)
+        self.write_raw_many(channel, log_time, (frame,))
 
     def write_many(self, log_time: int, messages: Sequence[tuple[LogChannel, bytes]]) -> None:
         """:meth:`write` of several messages of the same ``log_time`` (a control step's), in

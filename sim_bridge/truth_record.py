@@ -14,11 +14,24 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink2
 
 from sim_bridge.mavlink_codec import layout_of
+from sim_bridge.signing import frame_message_id
 from sim_bridge.state import Vec3, VehicleState
 
 TRUTH_ARRAY_NAME = "SIM_TRUTH"
 TRUTH_ARRAY_ID = 25  # the simulator's component id, so a reader can tell it from others
 DEBUG_ARRAY_LEN = 58  # DEBUG_FLOAT_ARRAY.data is float[58]
+
+# Where each quantity sits in the array: what encode_truth writes and the log's records read.
+STEP = 0
+FLIGHT_TIME_S = 1
+POS_ENU_M = slice(2, 5)
+VEL_ENU_MPS = slice(5, 8)
+EULER_RAD = slice(8, 11)
+EULER_RATE_RAD_S = slice(11, 14)
+ROTOR_COMMANDS = slice(14, 18)
+WIND_ENU_MPS = slice(18, 21)
+WIND_RAW_ENU_MPS = slice(21, 24)
+DISTURBANCE_ACC_ENU_MPS2 = slice(24, 27)
 TRUTH_FIELDS = 27  # step, flight time, 12 states, 4 commands, 3 x 3 wind and disturbance
 
 
@@ -70,11 +83,7 @@ def truth_from_frame(frame: bytes) -> tuple[int, tuple[float, ...]] | None:
 
     The FCU logs the truth from the frame it already keeps for the raw log, without decoding a
     message object: the same float32 values, read with pymavlink's own payload layout."""
-    if (
-        len(frame) < _V2_HEADER_LEN
-        or frame[0] != mavlink2.PROTOCOL_MARKER_V2
-        or frame[7] | (frame[8] << 8) | (frame[9] << 16) != _ARRAY.msg_id
-    ):
+    if frame_message_id(frame) != _ARRAY.msg_id:  # (a MAVLink 1 id is below 256)
         return None
     payload = frame[_V2_HEADER_LEN : _V2_HEADER_LEN + frame[1]]
     if len(payload) < _PAYLOAD.size:

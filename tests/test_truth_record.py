@@ -12,6 +12,7 @@ import math
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from sim_bridge import truth_record as tr
 from sim_bridge.state import VehicleState
 from sim_bridge.truth_record import (
     TRUTH_ARRAY_ID,
@@ -89,3 +90,24 @@ def test_other_frames_are_not_truth() -> None:
     heartbeat = bytes(mavlink2.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3).pack(mav))
     for frame in (other_array, heartbeat, b"", b"\xfd\x00", bytes(12)):
         assert truth_from_frame(frame) is None, frame[:12].hex()
+
+
+def test_the_declared_layout_is_where_encode_truth_puts_each_quantity() -> None:
+    sample = _sample(12)
+    values = encode_truth(sample)
+    assert len(values) == tr.DEBUG_ARRAY_LEN and not any(values[TRUTH_FIELDS:])
+    st = sample.state
+    assert values[tr.STEP] == 12.0 and values[tr.FLIGHT_TIME_S] == sample.flight_time_s
+    read = {
+        "pos": (tr.POS_ENU_M, st.pos_enu_m),
+        "vel": (tr.VEL_ENU_MPS, st.vel_enu_mps),
+        "euler": (tr.EULER_RAD, st.euler_rad),
+        "euler rate": (tr.EULER_RATE_RAD_S, st.euler_rate_rad_s),
+        "rotors": (tr.ROTOR_COMMANDS, sample.rotor_commands),
+        "wind": (tr.WIND_ENU_MPS, sample.wind_enu_mps),
+        "raw wind": (tr.WIND_RAW_ENU_MPS, sample.wind_raw_enu_mps),
+        "disturbance": (tr.DISTURBANCE_ACC_ENU_MPS2, sample.disturbance_acc_enu_mps2),
+    }
+    for name, (at, want) in read.items():
+        assert tuple(values[at]) == tuple(want), name
+    assert max(at.stop for at, _ in read.values()) == TRUTH_FIELDS
