@@ -10,9 +10,11 @@ factors the stationary covariance, so the series is stationary from the first sa
 
 At run time the processes are made a block of steps at a time. All realisations used here are
 lag chains (:func:`lag_chain`), whose transition matrix is lower triangular, so each state is a
-first-order recursion driven by the states before it; :func:`propagate_lower_triangular` runs
-these recursions in C (scipy.signal.lfilter). That is the recursion x_{k+1} = Phi x_k + w_k of a
-step-by-step loop, evaluated in the same order, at a small fraction of its cost in Python.
+first-order recursion driven by the states before it; :func:`propagate_lower_triangular` adds
+each state's inputs for the whole block with numpy and runs only the scalar recursion
+y_m = u_m + p y_(m-1) as a loop over Python floats. That is the recursion x_{k+1} = Phi x_k + w_k
+of a step-by-step loop, evaluated in the same order (the same bits as scipy.signal.lfilter, whose
+import alone took 0.65 s of every simulator start), for well under a microsecond per step.
 :class:`GridSeries` then hands the block out per step as precomputed Python objects, so the
 400 Hz loop touches no numpy at all.
 """
@@ -25,7 +27,6 @@ from dataclasses import dataclass
 from typing import Generic, TypeVar
 
 import numpy as np
-from scipy.signal import lfilter
 
 from sim_bridge.lti import noise_discretization, stationary_covariance
 
@@ -154,12 +155,25 @@ def propagate_lower_triangular(phi: np.ndarray, drive: np.ndarray, x0: np.ndarra
         u = np.array(drive[i], dtype=float)
         for j in range(i):
             u += phi[i, j] * x[j, ..., :steps]
-        p = phi[i, i]
         x[i, ..., 0] = x0[i]
-        # y[m] = u[m] + p y[m-1] with y[-1] = x0: exactly x_{m+1} = p x_m + u_m
-        zi = (p * np.asarray(x0[i], dtype=float))[..., np.newaxis]
-        x[i, ..., 1:] = lfilter([1.0], [1.0, -p], u, axis=-1, zi=zi)[0]
+        x[i, ..., 1:] = first_order_recursion(float(phi[i, i]), u, x0[i])
     return x
+
+
+def first_order_recursion(p: float, u: np.ndarray, y0: np.ndarray | float) -> np.ndarray:
+    """y_m = u_m + p y_(m-1) along the last axis of ``u``, from y_(-1) = ``y0`` (shape
+    ``u.shape[:-1]``): exactly x_{m+1} = p x_m + u_m, one float operation at a time."""
+    series = u.reshape(-1, u.shape[-1])
+    starts = np.broadcast_to(np.asarray(y0, dtype=float), u.shape[:-1]).reshape(-1)
+    out = np.empty_like(series)
+    for channel, (inputs, y) in enumerate(zip(series.tolist(), starts.tolist(), strict=True)):
+        row = []
+        append = row.append
+        for v in inputs:
+            y = v + p * y
+            append(y)
+        out[channel] = row
+    return out.reshape(u.shape)
 
 
 class ColoredNoise:
