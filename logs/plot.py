@@ -19,8 +19,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from logs.reader import LogError, LogFile, decode_json
 from logs.topics import TOPIC_CTRL_PREFIX, TOPIC_EVENTS, TOPIC_FESO_PREFIX, TOPIC_TRUTH, sim_time_s
@@ -218,6 +216,11 @@ class PlotResult:
 
 def plot_flight(log: LogFile, output: Path, dpi: int = 110) -> PlotResult:
     """Draw the overview of ``log`` into the PNG ``output``."""
+    # matplotlib is imported here, not at the top: every ``mars-sitl`` command imports this
+    # module, and matplotlib alone took a quarter of a second of each start (the SITL's too)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     data = load_flight(log)
     fig = Figure(figsize=(14, 12), layout="constrained")
     FigureCanvasAgg(fig)
