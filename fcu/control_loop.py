@@ -27,6 +27,7 @@ from fcu.flat_gains import FlatGains
 from fcu.mixer import mix
 from fcu.reference import FlatReference
 from sim_bridge.actuators import ActuatorCommands
+from sim_bridge.fast_init import fast_init
 from sim_bridge.state import VehicleState
 from sim_bridge.vehicle import VehicleParams
 
@@ -45,6 +46,7 @@ gusts it met the ground with the reference still 12 mm up. Two centimetres also 
 vehicle hovering at 2.5 cm, or any flight, far from it."""
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class LoopOutput:
     commands: ActuatorCommands

@@ -6,9 +6,11 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from fcu.reference import FlatReference
+from sim_bridge.fast_init import fast_init
 from sim_bridge.state import Vec3, VehicleState
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class ModelInputs:
     """Inputs of model (1): collective thrust per mass and Euler-angle accelerations."""
@@ -19,6 +21,7 @@ class ModelInputs:
     u4_rad_s2: float
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class ControlOutput:
     """One controller step: the inputs after saturation and what the controller believes.

@@ -25,6 +25,7 @@ from fcu.flatness import (
 from fcu.observer import ExtendedStateObserver, design_observer
 from fcu.reference import FlatReference
 from fcu.thrust_prefilter import ThrustPrefilter
+from sim_bridge.fast_init import fast_init
 from sim_bridge.state import VehicleState
 from sim_bridge.vehicle import VehicleParams
 
@@ -96,6 +97,7 @@ def _clamp(value: float, limit_low: float, limit_high: float) -> tuple[float, bo
     return value, False
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class FlatTrace:
     """What one step of the flat controller computed, for the log (built only when tracing).

@@ -12,7 +12,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from sim_bridge.fast_init import fast_init
 
+
+@fast_init
 @dataclass(frozen=True, slots=True)
 class FlatAttitude:
     """eps and eps' of the current attitude, with the trigonometry the inversion reuses."""

@@ -11,12 +11,14 @@ from dataclasses import dataclass
 
 from fcu.control_types import ModelInputs
 from sim_bridge.actuators import ActuatorCommands, clamp
+from sim_bridge.fast_init import fast_init
 from sim_bridge.frames import flu_to_frd
 from sim_bridge.rigid_body import euler_accel_to_torque_flu
 from sim_bridge.state import Vec3
 from sim_bridge.vehicle import VehicleParams
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class MixerOutput:
     commands: ActuatorCommands

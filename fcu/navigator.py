@@ -53,6 +53,7 @@ from fcu.mission_executor import (
 )
 from fcu.nav_params import NavParams
 from fcu.reference import FlatReference
+from sim_bridge.fast_init import fast_init
 from sim_bridge.geodesy import LocalTangentPlane
 from sim_bridge.state import Vec3, VehicleState
 
@@ -81,6 +82,7 @@ MISSION_COMPLETE = mavlink2.MISSION_STATE_COMPLETE
 _KEEP_WHEN_REPEATED = frozenset({FlightMode.MISSION, FlightMode.RTL, FlightMode.LAND})
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class NavigatorOutput:
     """What one navigator step hands the app."""

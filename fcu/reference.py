@@ -9,9 +9,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
+from sim_bridge.fast_init import fast_init
 from sim_bridge.state import Vec3
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class FlatReference:
     """Reference at one instant: p_r, its derivatives up to snap, and yaw up to acceleration."""

@@ -11,12 +11,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from sim_bridge.fast_init import fast_init
 from sim_bridge.frames import frd_to_flu
 from sim_bridge.rigid_body import torque_flu_to_euler_accel
 from sim_bridge.state import Vec3
 from sim_bridge.vehicle import VehicleParams
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class ActuatorCommands:
     """Normalised coaxial commands (controls[0..3] of HIL_ACTUATOR_CONTROLS)."""
@@ -40,6 +42,7 @@ def clamp(value: float, low: float, high: float) -> float:
     return low
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class AppliedInputs:
     """What the rotors really produce: u1 (thrust per mass) and Euler accelerations u2..u4."""

@@ -29,6 +29,7 @@ from sim_bridge.colored_noise import (
     lower_triangular,
     propagate_lower_triangular,
 )
+from sim_bridge.fast_init import fast_init
 from sim_bridge.gust_profile import GustEvent, GustProfile, Turbulence
 from sim_bridge.lti import zoh
 
@@ -37,6 +38,7 @@ Vec3 = tuple[float, float, float]
 CALM_WIND_MPS = 1e-6  # below this mean horizontal speed the turbulence u axis is east
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class WindSample:
     """The wind at one step, ENU air velocity (the air moves toward +x for (5, 0, 0))."""

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim_bridge.fast_init import fast_init
 from sim_bridge.frames import (
     flu_to_frd,
     quat_conjugate,
@@ -32,6 +33,7 @@ NOISE_BLOCK_SAMPLES = 4096  # 10 s at 400 Hz per numpy draw; 200 KB per block
 _ZERO_ROW = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class ImuSample:
     """One IMU sample in body FRD, stamped with the simulated time it belongs to."""

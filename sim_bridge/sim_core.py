@@ -24,6 +24,7 @@ import numpy as np
 
 from sim_bridge.actuators import ActuatorCommands
 from sim_bridge.dynamics import CoaxialPlant
+from sim_bridge.fast_init import fast_init
 from sim_bridge.gust_profile import GustProfile
 from sim_bridge.gusts import GustModel, WindSample
 from sim_bridge.imu import Imu, ImuSample
@@ -37,6 +38,7 @@ GROUND_ALT_M = 0.0  # the landing site is flat and at home altitude (the ENU ori
 SEED_IN_FLIGHT = f"{SEED_PARAM} can only change before lift-off"
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class Observation:
     """What the simulator knows at the start of one step."""

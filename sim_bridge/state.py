@@ -8,9 +8,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from sim_bridge.fast_init import fast_init
+
 Vec3 = tuple[float, float, float]
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class VehicleState:
     """Position, velocity, Euler angles and Euler-angle rates at ``time_s``."""

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from sim_bridge.fast_init import fast_init
 from sim_bridge.mavlink_codec import layout_of
 from sim_bridge.signing import frame_message_id
 from sim_bridge.state import Vec3, VehicleState
@@ -35,6 +36,7 @@ DISTURBANCE_ACC_ENU_MPS2 = slice(24, 27)
 TRUTH_FIELDS = 27  # step, flight time, 12 states, 4 commands, 3 x 3 wind and disturbance
 
 
+@fast_init
 @dataclass(frozen=True, slots=True)
 class TruthSample:
     """The true state at the start of a step and what acted on the vehicle over the last one."""
