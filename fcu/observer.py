@@ -124,6 +124,7 @@ class ExtendedStateObserver:
         # Phi is upper-triangular Toeplitz: Phi[i][j] = dt^(j-i)/(j-i)!
         self._phi_diag = [float(design.Phi[0, k]) for k in range(m)]
         self._gamma = [float(v) for v in design.Gamma]
+        self._propagate = _PROPAGATE_WRITTEN_OUT.get(m, propagate_chain)
         self.predicted = list(initial) if initial is not None else [0.0] * m
         self.estimate = list(self.predicted)
         self.innovation = 0.0
@@ -145,14 +146,46 @@ class ExtendedStateObserver:
         return self.estimate
 
     def predict(self, u: float) -> None:
-        x = self.estimate
-        m = len(x)
-        c = self._phi_diag
-        g = self._gamma
-        out = [0.0] * m
-        for i in range(m):
-            acc = g[i] * u
-            for k in range(m - i):
-                acc += c[k] * x[i + k]
-            out[i] = acc
-        self.predicted = out
+        self.predicted = self._propagate(self._phi_diag, self._gamma, self.estimate, u)
+
+
+def propagate_chain(c: list[float], g: list[float], x: list[float], u: float) -> list[float]:
+    """Phi x + Gamma u for the chain's Phi, upper-triangular Toeplitz with first row ``c``:
+    row i is Gamma_i u + c_0 x_i + c_1 x_(i+1) + ..., added in that order."""
+    m = len(x)
+    out = [0.0] * m
+    for i in range(m):
+        acc = g[i] * u
+        for k in range(m - i):
+            acc += c[k] * x[i + k]
+        out[i] = acc
+    return out
+
+
+def _propagate_chain_3(c: list[float], g: list[float], x: list[float], u: float) -> list[float]:
+    """:func:`propagate_chain` written out for order 3 (z and yaw): the same operations in the
+    same order, without the loops' overhead."""
+    c0, c1, c2 = c
+    x0, x1, x2 = x
+    return [
+        g[0] * u + c0 * x0 + c1 * x1 + c2 * x2,
+        g[1] * u + c0 * x1 + c1 * x2,
+        g[2] * u + c0 * x2,
+    ]
+
+
+def _propagate_chain_5(c: list[float], g: list[float], x: list[float], u: float) -> list[float]:
+    """:func:`propagate_chain` written out for order 5 (x and y)."""
+    c0, c1, c2, c3, c4 = c
+    x0, x1, x2, x3, x4 = x
+    return [
+        g[0] * u + c0 * x0 + c1 * x1 + c2 * x2 + c3 * x3 + c4 * x4,
+        g[1] * u + c0 * x1 + c1 * x2 + c2 * x3 + c3 * x4,
+        g[2] * u + c0 * x2 + c1 * x3 + c2 * x4,
+        g[3] * u + c0 * x3 + c1 * x4,
+        g[4] * u + c0 * x4,
+    ]
+
+
+# the controllers' orders, written out: a third of the time of the loops per prediction
+_PROPAGATE_WRITTEN_OUT = {3: _propagate_chain_3, 5: _propagate_chain_5}

@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 import pytest
 
-from fcu.observer import ExtendedStateObserver, design_observer, sig, sig_regularised
+from fcu.observer import (
+    ExtendedStateObserver,
+    design_observer,
+    propagate_chain,
+    sig,
+    sig_regularised,
+)
 
 DT = 1.0 / 400.0
 
@@ -124,3 +131,20 @@ def test_fractional_slope_is_capped_at_the_dead_beat_limit() -> None:
     assert k_max * d.N_d[0] == pytest.approx(d.pole_z, rel=1e-9)
     floored = design_observer(5, 15.0, DT, delta_min=5e-4)
     assert floored.delta == 5e-4
+
+
+@pytest.mark.parametrize("order", [3, 5])
+def test_written_out_prediction_is_the_loop_bit_for_bit(order: int) -> None:
+    # the controllers' observers use the written-out forms; a flight is reproducible only if
+    # they are the reference loop's operations in its order (compared as bytes, no tolerance)
+    design = design_observer(order, 12.0, DT, alpha=0.7, error_ref_m=0.05)
+    observer = ExtendedStateObserver(design)
+    assert observer._propagate is not propagate_chain
+    rng = np.random.default_rng(order)
+    c, g = observer._phi_diag, observer._gamma
+    for _ in range(200):
+        x = list(rng.standard_normal(order) * 10.0 ** rng.integers(-6, 3))
+        u = float(rng.standard_normal()) * 10.0 ** int(rng.integers(-3, 3))
+        got = observer._propagate(c, g, x, u)
+        expected = propagate_chain(c, g, x, u)
+        assert struct.pack(f"{order}d", *got) == struct.pack(f"{order}d", *expected)
