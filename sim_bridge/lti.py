@@ -3,16 +3,20 @@
 Used wherever a continuous linear model is stepped at the loop rate: the Dryden forming
 filters, the rotor-disc filter, the navigation-error process, the thrust prefilter and the
 observers. Matrices are numpy arrays at set-up time only; the stepping loops use plain floats.
+scipy.linalg is imported by the first call that needs it: the SITL launcher and the command
+line import this module (through the controllers' table) without discretising anything, and
+the import alone is 0.17 s of each start.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import expm, solve_continuous_lyapunov
 
 
 def zoh(A: np.ndarray, B: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation: x_{k+1} = Phi x_k + Gamma u_k."""
+    from scipy.linalg import expm
+
     A = np.atleast_2d(np.asarray(A, dtype=float))
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
     n, m = B.shape
@@ -30,6 +34,8 @@ def noise_discretization(
 
     Returns (Phi, Q_d) with x_{k+1} = Phi x_k + w_k, w_k ~ N(0, Q_d), exact at the samples.
     """
+    from scipy.linalg import expm
+
     A = np.atleast_2d(np.asarray(A, dtype=float))
     G = np.asarray(G, dtype=float).reshape(A.shape[0], -1)
     n = A.shape[0]
@@ -45,6 +51,8 @@ def noise_discretization(
 
 def stationary_covariance(A: np.ndarray, G: np.ndarray) -> np.ndarray:
     """P solving A P + P A' + G G' = 0 (A Hurwitz): the stationary covariance of the state."""
+    from scipy.linalg import solve_continuous_lyapunov
+
     A = np.atleast_2d(np.asarray(A, dtype=float))
     G = np.asarray(G, dtype=float).reshape(A.shape[0], -1)
     return solve_continuous_lyapunov(A, -G @ G.T)
