@@ -40,7 +40,7 @@ from gcs.mission_files import load_mission_file
 from sim_bridge.gust_profile import resolve_gust_profile
 from sim_bridge.gusts import GustModel
 from sim_bridge.ports import free_udp_ports
-from sim_bridge.step_costs import parse_line
+from sim_bridge.step_costs import TURN_AROUND, parse_line
 
 GUSTS = "S2_moderate"
 SEED = 1
@@ -195,6 +195,21 @@ def components(figure: LockstepFigure, gusts_us: float) -> dict[str, float]:
         "logging (FCU)": fcu.get("logging", 0.0),
         "simulator waiting for the FCU": sim.get("waiting for the FCU", 0.0),
         "FCU waiting for the simulator (and ground links)": fcu.get("waiting", 0.0),
+        **critical_path(fcu, sim),
+    }
+
+
+def critical_path(fcu: dict[str, float], sim: dict[str, float]) -> dict[str, float]:
+    """The lockstep's critical path per step (us): the FCU's turn-around (a step's frame in,
+    its answer out), the simulator's (the answer in, the next step out), and the rest of the
+    step, the FCU's loop time less the two: the UDP hops plus whichever side's work besides
+    its turn-around (the FCU's logging, the simulator's ground truth) outlasts the other's."""
+    step_us = sum(us for name, us in fcu.items() if name != TURN_AROUND)
+    fcu_turn, sim_turn = fcu.get(TURN_AROUND, 0.0), sim.get(TURN_AROUND, 0.0)
+    return {
+        "critical path: FCU, step in to answer out": fcu_turn,
+        "critical path: simulator, answer in to next step out": sim_turn,
+        "critical path: the rest of the FCU's loop per step": step_us - fcu_turn - sim_turn,
     }
 
 

@@ -64,7 +64,7 @@ from sim_bridge.param_service import PARAM_MESSAGES, addressed_to, handle_param_
 from sim_bridge.signing import KEY_LEN_B
 from sim_bridge.state import VehicleState
 from sim_bridge.statustext import StatusTexts
-from sim_bridge.step_costs import StepCosts
+from sim_bridge.step_costs import TURN_AROUND, StepCosts
 from sim_bridge.vehicle import VehicleParams
 
 AUTOPILOT_COMPONENT_ID = 1  # QGC and MAVSDK only take component 1 for the autopilot (§2.1)
@@ -365,7 +365,7 @@ class FcuNode:
         while not stop():
             now = clock()
             ready = waiter.wait(links, self._wait_s(now))
-            t0 = clock()
+            t0 = woke = clock()
             costs.add("waiting", t0 - now)
             for link in ready:
                 # one lockstep datagram at a time: a step is answered before the ground truth
@@ -379,7 +379,7 @@ class FcuNode:
                 costs.add("MAVLink parse" if link is hil else "routing", t1 - t0)
                 t0 = t1
             if self._pending_usec is not None:
-                self._control_step(self._pending_usec)
+                self._control_step(self._pending_usec, woke)
                 self._pending_usec = None
             t0 = clock()
             if t0 >= next_housekeeping_s:
@@ -503,7 +503,9 @@ class FcuNode:
                 if kind == "STATUSTEXT":
                     self.flight_log.status(msg.severity, msg.text, "sim")
 
-    def _control_step(self, time_usec: int) -> None:
+    def _control_step(self, time_usec: int, woke_s: float) -> None:
+        """Answer the step of ``time_usec``, whose datagram this loop turn read after its
+        wait ended at ``woke_s`` (wall clock), then log it."""
         self.time_usec = time_usec
         t_s = self.t_s
         nav = self.nav
@@ -536,6 +538,7 @@ class FcuNode:
         t3 = clock()
         costs.add("MAVLink pack", t2 - t1)
         costs.add("send", t3 - t2)
+        costs.add(TURN_AROUND, t3 - woke_s)  # overlaps the sections above: not summed with them
         # the simulator owes the next step from now: its silence is counted from our answer,
         # not from its last frame (a slow step of ours is not a silent simulator)
         self.sim_watch.seen(time.perf_counter())

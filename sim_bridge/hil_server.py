@@ -52,7 +52,7 @@ from sim_bridge.param_service import PARAM_MESSAGES, addressed_to, handle_param_
 from sim_bridge.sim_core import Observation, SimCore
 from sim_bridge.sim_params import SEED_PARAM, WIND_PARAMS, SimParams
 from sim_bridge.statustext import StatusTexts
-from sim_bridge.step_costs import StepCosts
+from sim_bridge.step_costs import TURN_AROUND, StepCosts
 from sim_bridge.truth_record import TRUTH_ARRAY_ID, TRUTH_ARRAY_NAME, TruthSample, encode_truth
 
 SIM_COMPONENT_ID = 25  # ARCHITECTURE.md: the simulator is component 25 behind the HIL link
@@ -153,6 +153,7 @@ class HilServer:
         self._readers = (link,)
         self.waiter = SpinWait()  # the FCU's answer comes within a fraction of a millisecond
         self.costs = StepCosts()  # wall time per section of the step, printed at exit
+        self._answered_s: float | None = None  # when the wait for the last answer ended
 
     def _record(self) -> None:
         """One ground-truth row per integrated step: step, time, flight time, 12 states."""
@@ -387,6 +388,9 @@ class HilServer:
         costs.add("gusts+navigation+IMU", t1 - t0)
         costs.add("MAVLink pack", t2 - t1)
         costs.add("send", t3 - t2)
+        if self._answered_s is not None:  # overlaps the sections above: not summed with them
+            costs.add(TURN_AROUND, t3 - self._answered_s)
+            self._answered_s = None
         # then the step's ground truth in its own datagram, packed while the FCU computes its
         # answer (and, when the run is logged, the truth array the FCU logs after answering);
         # not repeated if the step is re-sent
@@ -422,6 +426,7 @@ class HilServer:
                     elif answer is None:  # a repeat of it (after a stall) says nothing new
                         answer = hil_codec.actuator_controls_to_commands(msg)
                 if answer is not None:
+                    self._answered_s = t1
                     return answer
             now = time.perf_counter()
             if stalled and self.link.counters.tx_errors > errors_before:

@@ -10,7 +10,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from sitl_harness import running_sitl
 
-from sim_bridge.step_costs import StepCosts, parse_line
+from fcu.bench_cli import critical_path
+from sim_bridge.step_costs import TURN_AROUND, StepCosts, parse_line
 
 
 def test_a_costs_line_reads_back() -> None:
@@ -39,6 +40,22 @@ def test_both_processes_print_their_step_costs() -> None:
         assert sim.get(section, 0.0) > 0.0, (section, sim)
     for section in ("navigator", "controller", "MAVLink pack", "MAVLink parse", "telemetry"):
         assert fcu.get(section, 0.0) > 0.0, (section, fcu)
+    # each turn-around (the peer's frame in, ours out) holds the sections between the two and
+    # none of the waiting, nor the simulator's ground truth, which goes out after the step.
+    # Slack below, 1 % and 1 us: the first step is sent before any answer came; above, a
+    # tenth of the loop: bookkeeping in no section (the stop check, heartbeats) lies inside
+    # the turn. A turn-around that took in the wait would be over the bound by the wait.
+    inside = {
+        "fcu": ("navigator", "controller", "MAVLink pack", "send"),
+        "sim_bridge": ("plant", "gusts+navigation+IMU", "MAVLink pack", "send"),
+    }
+    outside = {"fcu": ("waiting",), "sim_bridge": ("waiting for the FCU", "ground truth")}
+    for who, items in (("fcu", fcu), ("sim_bridge", sim)):
+        turn = items[TURN_AROUND]
+        low = sum(items[name] for name in inside[who])
+        loop = sum(us for name, us in items.items() if name != TURN_AROUND)
+        high = loop - sum(items[name] for name in outside[who])
+        assert 0.99 * low - 1.0 <= turn <= high + 0.1 * loop, (who, low, turn, high, items)
     # and how they waited: every step's frame came after a wait of either way
     for who, steps in (("sim_bridge", sim_steps), ("fcu", fcu_steps)):
         waits = [
@@ -49,3 +66,14 @@ def test_both_processes_print_their_step_costs() -> None:
         assert len(found_waits) == 1, (who, sitl.lines[-8:])
         count, spun_pct = int(found_waits[0][1]), int(found_waits[0][2])
         assert count >= steps - 1 and 0 <= spun_pct <= 100, (who, count, steps, spun_pct)
+
+
+def test_the_critical_path_is_both_turn_arounds_and_the_rest_of_the_fcu_loop() -> None:
+    # the FCU's sections add up to its loop (200 us a step); its turn-around spans several
+    fcu = {"waiting": 20.0, "controller": 40.0, "logging": 80.0, "parse": 60.0, TURN_AROUND: 110.0}
+    sim = {"plant": 20.0, TURN_AROUND: 60.0, "waiting for the FCU": 110.0}
+    assert critical_path(fcu, sim) == {
+        "critical path: FCU, step in to answer out": 110.0,
+        "critical path: simulator, answer in to next step out": 60.0,
+        "critical path: the rest of the FCU's loop per step": 30.0,
+    }
