@@ -187,5 +187,5 @@ def _propagate_chain_5(c: list[float], g: list[float], x: list[float], u: float)
     ]
 
 
-# the controllers' orders, written out: a third of the time of the loops per prediction
+# the controllers' orders, written out: a fifth of the loops' time per prediction (order 5)
 _PROPAGATE_WRITTEN_OUT = {3: _propagate_chain_3, 5: _propagate_chain_5}

@@ -47,7 +47,7 @@ def fast_init(cls: T) -> T:
             parameters.append(f"{field.name}=_default_{field.name}")
     body = "".join(f"    _set_{name}(self, {name})\n" for name in names) or "    pass\n"
     source = f"def __init__(self, {', '.join(parameters)}):\n{body}"
-    exec(source, namespace)
+    exec(source, namespace)  # code made from the field names only, as dataclasses makes its own
     init = namespace["__init__"]
     init.__qualname__ = f"{cls.__qualname__}.__init__"  # type: ignore[attr-defined]
     init.__module__ = cls.__module__  # type: ignore[attr-defined]
