@@ -370,7 +370,10 @@ class HilServer:
             if self._liftoff_wall_s is None and self.core.liftoff_step is not None:
                 self._liftoff_wall_s = self._last_step_wall_s
             if self.speed is not None:
+                paced_from = clock()
                 self._pace(self._wall0_s + self.core.step * dt_s / self.speed, stop)
+                if self._answered_s is not None:  # the pacing's wait is no part of the turn
+                    self._answered_s += clock() - paced_from
         return self.counters
 
     def _exchange(self, stop: Callable[[], bool]) -> ActuatorCommands | None:
