@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -19,12 +20,21 @@ from fcu.campaign import MAX_DRAWS, CampaignError, draw_run, flight_config, load
 from fcu.controllers import CONTROLLERS
 from fcu.flight_log import FlightLog
 from fcu.fly_report import fly_report, format_fly_report
-from fcu.launcher import LaunchError, death_sentence, run_sitl, sitl_children
+from fcu.launcher import (
+    STOP_EXIT_CODES,
+    LaunchError,
+    StopRequested,
+    death_sentence,
+    run_sitl,
+    sitl_children,
+    stop_on_sigterm,
+)
 from fcu.simulation import SimulationConfig, SimulationReport, simulate
 from fcu.trajectory import TrajectoryError, resolve_trajectory
 from gcs.fly import DEFAULT_FLIGHT_TIMEOUT_S, DEFAULT_MISSION_PATH, fly_mission
 from gcs.link import GcsError, GcsLink
-from gcs.mission_files import MissionFileError, check_mission, load_mission_file
+from gcs.mission_files import MissionFile, MissionFileError, check_mission, load_mission_file
+from logs.reader import LogError, open_log
 from logs.recorder import Recorder
 from logs.run_metadata import run_metadata
 from sim_bridge import arg_types
@@ -45,6 +55,7 @@ EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
 EXIT_LAUNCH_FAILED = 1
 EXIT_MISSION_FAILED = 4
+EXIT_LOG_UNREADABLE = 5  # flown, but the log could not be read for the report
 
 
 class CliError(Exception):
@@ -224,9 +235,12 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def new_log_path(log_dir: Path, kind: str, controller: str, seed: int) -> Path:
-    """A fresh file name in ``log_dir``: wall-clock start, what flew, the seed."""
+    """A fresh file name in ``log_dir``: wall-clock start, what flew, the seed, and the id of
+    the process that starts the run, so that runs started in the same second (two vehicles,
+    parallel tests, campaign workers) never share a name. The writer creates the file
+    exclusively, so even a name taken in between is never written over."""
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = f"{kind}-{stamp}-{controller}-seed{seed}"
+    base = f"{kind}-{stamp}-{controller}-seed{seed}-p{os.getpid()}"
     for n in range(1, 1000):  # bounded: a thousand runs in one second is not a real case
         path = log_dir / (base + ("" if n == 1 else f"-{n}") + ".mcap")
         if not path.exists():
@@ -499,6 +513,25 @@ def run_fly(args: argparse.Namespace) -> int:
     plan = launch_plan(args, sim_gusts="calm")
     assert plan.log_path is not None  # fly always logs
     print(plan.banner, flush=True)
+    try:
+        with stop_on_sigterm():
+            return fly_and_report(args, plan, mission, gusts, key)
+    except (KeyboardInterrupt, StopRequested) as stop:
+        # the children are stopped (sitl_children) and have closed the log
+        what = "Ctrl-C" if isinstance(stop, KeyboardInterrupt) else "SIGTERM"
+        print(f"mars-sitl: stopped by {what}; {log_state(plan.log_path)}", file=sys.stderr)
+        return STOP_EXIT_CODES[type(stop)]
+
+
+def fly_and_report(
+    args: argparse.Namespace,
+    plan: LaunchPlan,
+    mission: MissionFile,
+    gusts: Path | None,
+    key: bytes | None,
+) -> int:
+    """``fly`` once its input is checked: SITL, the flight, the report."""
+    assert plan.log_path is not None
     wall0 = time.perf_counter()
     try:
         with sitl_children(plan.sim_args, plan.fcu_args) as (sim, fcu):
@@ -530,7 +563,23 @@ def run_fly(args: argparse.Namespace) -> int:
     print(format_fly_report(report))
     if args.report is not None:
         write_report(args.report, report)
-    return 0 if outcome.completed else EXIT_MISSION_FAILED
+    if not outcome.completed:
+        return EXIT_MISSION_FAILED
+    return EXIT_LOG_UNREADABLE if "log_error" in report else 0
+
+
+def log_state(path: Path) -> str:
+    """One sentence on what a stopped run left in its log."""
+    try:
+        log = open_log(path)
+    except LogError as exc:
+        return f"no readable log: {exc}"
+    if log.complete:
+        return f"the log is complete ({log.message_count} messages): {path}"
+    return (
+        f"the log has no summary; its {log.message_count} messages in completed chunks"
+        f" can be read: {path}"
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:

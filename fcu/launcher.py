@@ -35,6 +35,37 @@ class LaunchError(Exception):
     """Starting or running SITL failed; the message is one sentence."""
 
 
+class StopRequested(BaseException):
+    """SIGTERM asked a foreground command to stop. Raised where the main thread is, like
+    Ctrl-C's KeyboardInterrupt, so that the same ``finally`` blocks stop the children and let
+    their logs close; a BaseException, so that no ``except Exception`` swallows it."""
+
+
+STOP_EXIT_CODES = {KeyboardInterrupt: 130, StopRequested: 143}  # 128 + SIGINT / SIGTERM
+
+
+@contextlib.contextmanager
+def stop_on_sigterm() -> Iterator[None]:
+    """Within the block, SIGTERM raises :class:`StopRequested`. Once the first SIGINT or
+    SIGTERM has started the unwinding, further ones are ignored until the block is left, so
+    that stopping the children (bounded by STOP_TIMEOUT_S) is not cut short."""
+
+    def stop(signum: int, frame: object) -> None:
+        del frame
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise StopRequested
+
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 @dataclass(slots=True)
 class Child:
     """A child process and the lines it printed."""

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, BinaryIO, NamedTuple
 
 import orjson
+import zstandard
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
@@ -29,8 +30,17 @@ from logs.topics import NS_PER_S, RAW_MESSAGE_ENCODING, RAW_PREFIX, RAW_SCHEMA_N
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 # Errors a damaged file raises while being read: a clean cut (EndOfFile, an McapError), a cut
-# inside a fixed-size field (struct.error), garbage lengths or strings (ValueError, Unicode).
-READ_ERRORS = (McapError, struct.error, ValueError, EOFError, OSError, MemoryError)
+# inside a fixed-size field (struct.error), garbage lengths or strings (ValueError, Unicode),
+# a chunk whose compressed bytes are damaged (zstandard's own error class, no ValueError).
+READ_ERRORS = (
+    McapError,
+    struct.error,
+    ValueError,
+    EOFError,
+    OSError,
+    MemoryError,
+    zstandard.ZstdError,
+)
 
 
 class LogError(Exception):

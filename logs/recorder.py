@@ -17,6 +17,7 @@ nothing, instead of testing a flag at every call.
 
 from __future__ import annotations
 
+import errno
 import time
 from collections.abc import Callable, Mapping, Sequence
 from functools import partial
@@ -147,7 +148,8 @@ class Recorder:
     header and that record are flushed to disk, so even a process killed at once leaves a file
     that names its run. Times are integer ns on the log_time base of :mod:`logs.topics`;
     ``publish_time`` defaults to ``log_time`` (MCAP spec). A missing parent directory of ``path``
-    is created. ``wall_clock`` (s) is injectable for tests.
+    is created; a file already at ``path`` is never written over (FileExistsError, an OSError,
+    with a sentence). ``wall_clock`` (s) is injectable for tests.
 
     Counters: ``messages`` (all channels), ``bytes_raw`` (raw MAVLink frame bytes, without the
     wrapper), ``flushes`` and ``channels``.
@@ -189,7 +191,13 @@ class Recorder:
         self._mavlink_schema_ids: dict[type, int] = {}
         self._raw_schema_id = 0
 
-        self._file = open(self.path, "wb")  # noqa: SIM115 - owned until close()
+        try:
+            # exclusive: a log is never written over another file (two runs given one name)
+            self._file = open(self.path, "xb")  # noqa: SIM115 - owned until close()
+        except FileExistsError:
+            raise FileExistsError(
+                errno.EEXIST, "it exists already, and a log never overwrites a file", str(path)
+            ) from None
         try:
             self._writer: Writer | None = FastWriter(
                 self._file,

@@ -472,6 +472,19 @@ def test_writing_after_close_raises_and_close_is_idempotent(tmp_path: Path) -> N
         rec.attach("x", b"", "text/plain", LOG_EPOCH_NS)
 
 
+def test_an_existing_file_is_never_written_over(tmp_path: Path) -> None:
+    """Two runs given one name must not share a file: the second writer is refused and the
+    first one's bytes stay as they were."""
+    path = tmp_path / "taken.mcap"
+    first = Recorder(path, metadata={"seed": "1"})
+    before = path.read_bytes()
+    with pytest.raises(FileExistsError, match="never overwrites") as refused:
+        Recorder(path, metadata={"seed": "2"})
+    assert refused.value.filename == str(path)
+    assert path.read_bytes() == before
+    first.close()
+
+
 def test_close_after_a_failed_write_still_closes_the_file(tmp_path: Path) -> None:
     rec = Recorder(tmp_path / "err.mcap", metadata={})
     rec.json(TOPIC_TRUTH, _truth(0), LOG_EPOCH_NS, schema_name="t", schema=TRUTH_SCHEMA)
