@@ -14,6 +14,9 @@ is re-declared here), and the compiled CRC pymavlink itself uses (``fastcrc``'s 
   but only for a datagram made of whole, unsigned MAVLink 2 frames of known ids with good CRCs;
   for anything else it returns None and the caller parses with pymavlink, so malformed,
   signed or MAVLink 1 input is handled exactly as before.
+- :class:`FrameHeader` reads the source and the sequence number's place in a frame packed
+  elsewhere (a routed one) and gives it another sequence number with the CRC that goes with it
+  (the CRC covers the seq byte), so that a link can number the frames it forwards per source.
 """
 
 from __future__ import annotations
@@ -27,6 +30,10 @@ from fastcrc import crc16
 from pymavlink.dialects.v20 import common as mavlink2
 
 _MAGIC_V2 = mavlink2.PROTOCOL_MARKER_V2
+_MAGIC_V1 = mavlink2.PROTOCOL_MARKER_V1
+_HEADER_LEN_V1 = 6  # magic, len, seq, sys, comp, id
+_SIGNED = mavlink2.MAVLINK_IFLAG_SIGNED
+_SIGNATURE_LEN = mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN
 _HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys, comp, id lo, hi
 _HEADER_LEN = _HEADER.size
 _CRC = struct.Struct("<H")
@@ -173,6 +180,59 @@ def pack_frame(mav: mavlink2.MAVLink, message: MessageLayout, fields: Mapping[st
     body = header[1:] + payload
     crc = _mcrf4xx(message.crc_extra_byte, _mcrf4xx(body, 0xFFFF))
     return header + payload + _CRC.pack(crc)
+
+
+@dataclass(frozen=True, slots=True)
+class FrameHeader:
+    """What routing and renumbering need of one whole MAVLink 1 or 2 frame of a known id."""
+
+    source: tuple[int, int]  # (system, component)
+    seq_at: int  # index of the sequence number
+    crc_at: int  # index of the CRC, which covers frame[1:crc_at] and then the CRC_EXTRA
+    crc_extra_byte: bytes
+    signed: bool
+
+    @classmethod
+    def of(cls, frame: bytes) -> FrameHeader | None:
+        """The header of ``frame``; None unless it is exactly one whole frame of a message
+        id of the dialect (whose CRC_EXTRA is known), with no incompatibility flag but the
+        signed one."""
+        if len(frame) < 2:
+            return None
+        if frame[0] == _MAGIC_V2 and len(frame) >= _FRAME_OVERHEAD:
+            incompat = frame[2]
+            if incompat & ~_SIGNED:
+                return None
+            signed = bool(incompat & _SIGNED)
+            crc_at = _HEADER_LEN + frame[1]
+            size = crc_at + 2 + (_SIGNATURE_LEN if signed else 0)
+            msg_id = frame[7] | (frame[8] << 8) | (frame[9] << 16)
+            source, seq_at = (frame[5], frame[6]), 4
+        elif frame[0] == _MAGIC_V1 and len(frame) >= _HEADER_LEN_V1 + 2:
+            crc_at = _HEADER_LEN_V1 + frame[1]
+            size = crc_at + 2
+            signed = False
+            msg_id = frame[5]
+            source, seq_at = (frame[3], frame[4]), 2
+        else:
+            return None
+        message = layout(msg_id)
+        if message is None or len(frame) != size:
+            return None
+        return cls(source, seq_at, crc_at, message.crc_extra_byte, signed)
+
+    def renumbered(self, frame: bytes, seq: int) -> bytes:
+        """``frame`` (whose header this is) with sequence number ``seq`` and its CRC
+        recomputed; a signed frame comes without its signature (which covered the old seq),
+        for a caller that signs it again."""
+        crc_at = self.crc_at
+        out = bytearray(frame[:crc_at])
+        out[self.seq_at] = seq
+        if self.signed:
+            out[2] &= ~_SIGNED & 0xFF
+        crc = _mcrf4xx(self.crc_extra_byte, _mcrf4xx(bytes(out[1:]), 0xFFFF))
+        out += _CRC.pack(crc)
+        return bytes(out)
 
 
 def parse_datagram(

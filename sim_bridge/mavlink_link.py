@@ -8,6 +8,14 @@ Once :meth:`UdpLink.set_signing_key` gave it a key, a link signs everything it s
 packed elsewhere and forwarded unsigned are signed on the way out) and drops, counted, every
 frame that is not correctly signed (sim_bridge/signing.py, mavlink-protocol.md §4.4).
 
+Sequence numbers count frames per link and per sender (mavlink-protocol.md: a receiver counts
+the gaps of each (system, component) as lost frames, as pymavlink, QGroundControl and MAVProxy
+do). A link numbers the frames of its own component with its codec's ``mav.seq`` (pymavlink's
+pack and :func:`~sim_bridge.mavlink_codec.pack_frame` both use it), and the frames it forwards
+with a counter of its own per source (system, component): a ground station sees every
+component numbered contiguously on its link, whichever other links the frames came from and
+however many of them were not routed to it (:meth:`UdpLink.forward`).
+
 :class:`Router` implements MAVLink routing for a component with several links: it remembers
 on which link each (system, component) was seen and tells the caller where a targeted message
 must be forwarded (ARCHITECTURE.md "the FCU is the MAVLink router of the vehicle").
@@ -22,7 +30,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sim_bridge.mavlink_codec import parse_datagram
+from sim_bridge.mavlink_codec import FrameHeader, parse_datagram
 from sim_bridge.signing import LinkSigning, SigningCounters
 
 LOOPBACK = "127.0.0.1"
@@ -98,6 +106,8 @@ class UdpLink:
         self.mav.robust_parsing = True
         self.counters = LinkCounters()
         self.signing = LinkSigning(self.mav, self.counters.signing, link_id=link_id)
+        # the next sequence number of each other component whose frames this link forwards
+        self._forwarded_seq: dict[tuple[int, int], int] = {}
 
     def set_signing_key(self, key: bytes | None, initial_timestamp: int = 0) -> None:
         """Sign with ``key`` and accept only frames signed with it; None: no signing."""
@@ -221,9 +231,41 @@ class UdpLink:
         self.mav.seq = (self.mav.seq + 1) & 0xFF  # pymavlink's pack leaves that to send()
         self.send_bytes(frame)
 
+    def forward(self, frame: bytes, *, signature_checked: bool = False) -> None:
+        """Send ``frame``, another component's (routed through this end), numbered with this
+        link's counter of its source (system, component) and, on a signing link, signed.
+
+        A signed frame's signature covers its sequence number. When this end checked that
+        signature on arrival (``signature_checked``: with the key this link signs with) and
+        this link signs, the frame is renumbered and signed again, by this link (its link id
+        and timestamp): it vouches for nothing this end had not verified. Any other signed
+        frame goes unchanged, its origin's numbering and signature kept: this end cannot
+        vouch for it, and renumbering it would break it.
+        """
+        header = FrameHeader.of(frame)
+        if header is not None and (
+            not header.signed or (signature_checked and self.signing.active)
+        ):
+            frame = header.renumbered(frame, self._next_seq(header.source))
+        self.send_bytes(frame)
+
+    def _next_seq(self, source: tuple[int, int]) -> int:
+        """The next sequence number of ``source``'s frames on this link; this link's own
+        component shares its codec's counter (a sender that claims our ids)."""
+        mav = self.mav
+        if source == (mav.srcSystem, mav.srcComponent):
+            seq = mav.seq
+            mav.seq = (seq + 1) & 0xFF
+            return seq
+        seq = self._forwarded_seq.get(source, 0)
+        self._forwarded_seq[source] = (seq + 1) & 0xFF
+        return seq
+
     def send_bytes(self, frame: bytes) -> None:
-        """Send an already packed frame (a routed message keeps its original header; on a
-        signing link an unsigned one is signed here, so that all this link sends is signed)."""
+        """Send a frame as it is: one of this link's component numbered with this link's
+        ``mav`` (:func:`~sim_bridge.mavlink_codec.pack_frame`, the lockstep's path), or one
+        :meth:`forward` numbered. On a signing link an unsigned one is signed here, so that
+        all this link sends is signed."""
         if self.signing.active:
             signed = self.signing.sign_frame(frame)
             if signed is None:
