@@ -187,7 +187,7 @@ class FcuNode:
         self._epoch_usec: int | None = None
         self._stepped_usec: int | None = None
         self._pending_usec: int | None = None
-        self._last_answer: bytes | None = None
+        self._last_answer: dict[str, object] | None = None  # the fields of the last answer
         self._next_heartbeat_s = 0.0
         self._next_mission_current_s = 0.0
         self._last_mission_current: tuple[int, int, int] | None = None
@@ -260,9 +260,10 @@ class FcuNode:
     # ---- sending ------------------------------------------------------------------------
 
     def send_ground(self, msg: mavlink2.MAVLink_message) -> None:
-        frame = msg.pack(self.links.gcs.mav)
+        """``msg`` to every ground link, packed by each: each numbers (and signs) its frames
+        itself, so a ground station sees no gap in the FCU's sequence numbers."""
         for link in self.links.ground():
-            link.send_bytes(frame)
+            link.send(msg)
         if self.flight_log is not None:
             self.flight_log.message(msg)
 
@@ -461,11 +462,16 @@ class FcuNode:
         ours = target_system == self.system_id and target_component == AUTOPILOT_COMPONENT_ID
         if ours:
             return
-        frame = msg.get_msgbuf()
+        frame = bytes(msg.get_msgbuf())
+        # a signed frame was checked on arrival when the link it came by signs (the ground
+        # links share one key): then a signing link numbers and signs it anew. (RADIO_STATUS,
+        # which a signing link accepts unsigned or badly signed, is signed on the way out as
+        # any unsigned frame is.)
+        checked = came_from.signing.active
         for link in targets:
             if link is self.links.hil and target_system == 0:
                 continue  # GCS broadcasts (heartbeats ...) stay off the lockstep link
-            link.send_bytes(frame)
+            link.forward(frame, signature_checked=checked)
             self.counters.forwarded += 1
 
     def _from_sim(self, kind: str, msg: mavlink2.MAVLink_message) -> None:
@@ -491,8 +497,10 @@ class FcuNode:
             if msg.time_usec == self._stepped_usec:
                 # the simulator re-sent a step: our answer was lost or late; answer again
                 self.counters.stalls += 1
-                if self._last_answer is not None:
-                    self.links.hil.send_bytes(self._last_answer)
+                if self._last_answer is not None:  # packed again: a repeat has its own seq
+                    self.links.hil.send_bytes(
+                        pack_frame(self.links.hil.mav, _HIL_ACTUATOR_CONTROLS, self._last_answer)
+                    )
             else:
                 self._pending_usec = msg.time_usec
         elif kind not in _HIL_MESSAGES:
@@ -526,12 +534,9 @@ class FcuNode:
         self.last_output = out
         t1 = clock()
         costs.add("controller", t1 - t0)
-        answer = pack_frame(
-            self.links.hil.mav,
-            _HIL_ACTUATOR_CONTROLS,
-            hil_codec.actuator_controls_fields(out.commands, time_usec, self.commander.armed),
-        )
-        self._last_answer = answer
+        fields = hil_codec.actuator_controls_fields(out.commands, time_usec, self.commander.armed)
+        answer = pack_frame(self.links.hil.mav, _HIL_ACTUATOR_CONTROLS, fields)
+        self._last_answer = fields
         self._stepped_usec = time_usec
         t2 = clock()
         self.links.hil.send_bytes(answer)  # first: the simulator integrates while we go on

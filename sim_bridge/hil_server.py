@@ -450,6 +450,7 @@ class HilServer:
                         f" at t={expected_usec * 1e-6:.3f} s"
                     )
                     return None
+                frame = self._sensor_frame(obs)  # packed again: a repeat has its own seq
                 self.link.send_bytes(frame)
                 deadline = now + timeout_s
         return None
