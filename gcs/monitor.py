@@ -4,9 +4,9 @@
 them as text. Tracking error is the distance between the position the FCU reports
 (LOCAL_POSITION_NED) and its active reference (POSITION_TARGET_LOCAL_NED, every field valid
 while a reference is flown), both NED; the disturbance estimate is the FCU's FESO output
-(DEBUG_FLOAT_ARRAY ``FESO_DIST``, NED m/s^2); link quality is the share of the vehicle's
-frames lost on the way (MAVLink sequence gaps, counted by pymavlink) and the FCU's own
-``SYS_STATUS.drop_rate_comm``.
+(DEBUG_FLOAT_ARRAY ``FESO_DIST``, NED m/s^2); link quality is the share of the frames lost on
+the way (the gaps in each sender's MAVLink sequence numbers, counted by pymavlink) and the FCU's
+own ``SYS_STATUS.drop_rate_comm``.
 """
 
 from __future__ import annotations
@@ -117,11 +117,10 @@ class StatusBoard:
 
 
 def loss_percent(link: GcsLink) -> float:
-    """Share of the vehicle's frames lost on the way to us (pymavlink's sequence-gap count)."""
-    conn = link.conn
-    lost = getattr(conn, "mav_loss", 0)
-    count = getattr(conn, "mav_count", 0)
-    return 100.0 * lost / (lost + count) if lost + count else 0.0
+    """Share of the frames lost on the way to us: pymavlink's ``packet_loss()``, the gaps in
+    each sender's (system, component) sequence numbers over the frames received plus those
+    gaps, summed over the senders heard on this link, as QGroundControl and MAVProxy count."""
+    return float(link.conn.packet_loss())
 
 
 def run_monitor(link: GcsLink, duration_s: float | None = None, out: TextIO = sys.stdout) -> int:
