@@ -171,7 +171,13 @@ def test_fly_records_the_link_and_reports(tmp_path: Path) -> None:
     assert 0 < report["tracking_rmse_telemetry_m"] < 0.05, report
     with record.open("rb") as stream:
         reader = make_reader(stream)
-        topics = Counter(channel.topic for _, channel, _ in reader.iter_messages())
-    assert topics["/mavlink/raw/fcu_to_gcs"] > 500, topics  # 50 Hz streams for ~15 s
+        seen = [(channel.topic, message.log_time) for _, channel, message in reader.iter_messages()]
+    topics = Counter(topic for topic, _ in seen)
+    # the FCU's streams are paced by the wall clock (six at 50 Hz, others slower: about 250
+    # frames a second measured), and log_time here is the ground station's wall clock, so the
+    # rate holds on a faster or slower machine where a count over the flight would not
+    times = [t for topic, t in seen if topic == "/mavlink/raw/fcu_to_gcs"]
+    rate_hz = (len(times) - 1) / ((times[-1] - times[0]) / 1e9)
+    assert rate_hz > 100, f"{len(times)} frames from the FCU at {rate_hz:.0f} per second"
     assert topics["/mavlink/raw/gcs_to_fcu"] >= 5, topics  # mission upload, start, heartbeats
     assert topics["/mavlink/1/1/MISSION_ITEM_REACHED"] == 3, topics

@@ -308,7 +308,9 @@ class MavProxy:
             text=True,
             bufsize=1,
             cwd=cwd,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"},  # else its prints sit in a buffer
+            # unbuffered, else its prints sit in a buffer; HOME in the scratch folder, else it
+            # runs the user's own ~/.mavinit.scr and ~/.mavproxy/mavinit.scr inside the test
+            env={**os.environ, "PYTHONUNBUFFERED": "1", "HOME": str(cwd)},
         )
         self.lines: list[str] = []
         self.last_mark = 0  # where the output stood when the last command was typed

@@ -43,8 +43,10 @@ def test_both_processes_print_their_step_costs() -> None:
     # each turn-around (the peer's frame in, ours out) holds the sections between the two and
     # none of the waiting, nor the simulator's ground truth, which goes out after the step.
     # Slack below, 1 % and 1 us: the first step is sent before any answer came; above, a
-    # tenth of the loop: bookkeeping in no section (the stop check, heartbeats) lies inside
-    # the turn. A turn-around that took in the wait would be over the bound by the wait.
+    # tenth of the loop or half the process's wait, whichever is more: bookkeeping in no
+    # section (the stop check, heartbeats) lies inside the turn, and on a loaded machine the
+    # process may be descheduled there. A turn-around that took in the wait would be over the
+    # bound by the whole wait.
     inside = {
         "fcu": ("navigator", "controller", "MAVLink pack", "send"),
         "sim_bridge": ("plant", "gusts+navigation+IMU", "MAVLink pack", "send"),
@@ -55,7 +57,8 @@ def test_both_processes_print_their_step_costs() -> None:
         low = sum(items[name] for name in inside[who])
         loop = sum(us for name, us in items.items() if name != TURN_AROUND)
         high = loop - sum(items[name] for name in outside[who])
-        assert 0.99 * low - 1.0 <= turn <= high + 0.1 * loop, (who, low, turn, high, items)
+        slack = max(0.1 * loop, 0.5 * sum(items[name] for name in outside[who][:1]))
+        assert 0.99 * low - 1.0 <= turn <= high + slack, (who, low, turn, high, slack, items)
     # and how they waited: every step's frame came after a wait of either way
     for who, steps in (("sim_bridge", sim_steps), ("fcu", fcu_steps)):
         waits = [
