@@ -12,10 +12,10 @@ import time
 
 import numpy as np
 
-from sim_bridge.gust_profile import resolve_gust_profile
-from sim_bridge.gusts import GustModel
-from sim_bridge.navigation import NavigationError
-from sim_bridge.state import VehicleState
+from sim_bridge.common.state import VehicleState
+from sim_bridge.environment.gust_profile import resolve_gust_profile
+from sim_bridge.environment.gusts import GustModel
+from sim_bridge.sensors.navigation import NavigationError
 
 DT_S = 1.0 / 400.0
 STEPS = 24_000  # 60 s at 400 Hz, the length of the reference runs (CONTROL.md §9)

@@ -10,10 +10,10 @@ from __future__ import annotations
 import argparse
 import timeit
 
-from fcu.pid import PID_TUNED, CascadedPid, PidGains
-from fcu.reference import FlatReference
-from sim_bridge.state import VehicleState
-from sim_bridge.vehicle import VehicleParams
+from fcu.control.pid import PID_TUNED, CascadedPid, PidGains
+from fcu.guidance.reference import FlatReference
+from sim_bridge.common.state import VehicleState
+from sim_bridge.plant.vehicle import VehicleParams
 
 CONTROL_PERIOD_S = 1.0 / 400.0  # the FCU rate of CONTROL.md §9
 

@@ -14,10 +14,10 @@ import argparse
 import math
 import time
 
-from fcu.controllers import CONTROLLERS
-from fcu.simulation import SimulationConfig, simulate
-from fcu.trajectory import FigureEight
-from sim_bridge.gust_profile import resolve_gust_profile
+from fcu.control.controllers import CONTROLLERS
+from sim_bridge.environment.gust_profile import resolve_gust_profile
+from sitl.simulation import SimulationConfig, simulate
+from sitl.trajectory_files import FigureEight
 
 ISSUE_RTF_MIN = 20.0  # issue 2: simulate at least 20x faster than real time
 ISSUE_FESO_US_MAX = 60.0  # issue 2: one FESO controller step at most 60 us

@@ -22,10 +22,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from fcu.campaign import load_campaign
-from fcu.sweep_results import ResultsFile
-from fcu.sweep_runner import dask_client, run_campaign
-from fcu.sweep_summary import format_summary, summarize
+from sitl.sweep.campaign import load_campaign
+from sitl.sweep.results import ResultsFile
+from sitl.sweep.runner import dask_client, run_campaign
+from sitl.sweep.summary import format_summary, summarize
 
 ISSUE_SPEEDUP_MIN = 1.7  # issue 8: 2 workers at least 1.7x faster than 1 on a 2-core machine
 
@@ -77,7 +77,7 @@ def machine_ceiling(units: int = 8) -> float:
 
 
 def _warm_up() -> int:
-    import fcu.simulation  # noqa: F401  (the import a worker's first task would pay)
+    import sitl.simulation  # noqa: F401  (the import a worker's first task would pay)
 
     return os.getpid()
 

@@ -11,8 +11,8 @@ import statistics
 import time
 from collections.abc import Callable
 
-from fcu.reference import Trajectory
-from fcu.trajectory import (
+from fcu.guidance.reference import Trajectory
+from sitl.trajectory_files import (
     FigureEight,
     bundled_trajectory_path,
     load_trajectory,

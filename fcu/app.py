@@ -19,22 +19,22 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from fcu.controllers import CONTROLLERS
+from fcu.control.controllers import CONTROLLERS
 from fcu.fcu_node import AUTOPILOT_COMPONENT_ID, FcuLinks, FcuNode
 from fcu.fcu_params import FcuParams, controller_type
-from fcu.flight_log import FlightLog
+from fcu.telemetry.flight_log import FlightLog
 from logs.guarded_recorder import GuardedRecorder
 from logs.recorder import Recorder
 from logs.run_metadata import run_metadata
-from sim_bridge.gc_tuning import settle_after_startup
-from sim_bridge.geodesy import LocalTangentPlane
-from sim_bridge.gust_profile import GustProfileError, resolve_gust_profile
-from sim_bridge.mavlink_link import LOOPBACK, PortInUseError, UdpLink, bind_udp
-from sim_bridge.param_server import MAV_PARAM_TYPE_INT32, decode_bytewise
-from sim_bridge.params import with_params
-from sim_bridge.ports import instance_ports
-from sim_bridge.signing import SigningKeyError, load_key_file
-from sim_bridge.stop_signal import stop_on_signals
+from sim_bridge.common.gc_tuning import settle_after_startup
+from sim_bridge.common.geodesy import LocalTangentPlane
+from sim_bridge.common.params import with_params
+from sim_bridge.common.stop_signal import stop_on_signals
+from sim_bridge.environment.gust_profile import GustProfileError, resolve_gust_profile
+from sim_bridge.wire.link import LOOPBACK, PortInUseError, UdpLink, bind_udp
+from sim_bridge.wire.param_server import MAV_PARAM_TYPE_INT32, decode_bytewise
+from sim_bridge.wire.ports import instance_ports
+from sim_bridge.wire.signing import SigningKeyError, load_key_file
 
 EXIT_BAD_INPUT = 2
 # MAVLink 2 signing link ids (§4.4: PX4 uses the link's instance); the HIL link is unsigned.

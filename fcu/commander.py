@@ -18,13 +18,13 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.flight_modes import FlightMode, decode_main_sub
-from fcu.mission_protocol import MissionServer
-from fcu.navigator import Navigator
-from fcu.telemetry_streams import StreamScheduler
-from sim_bridge.frames import euler_ned_frd_to_enu_flu
-from sim_bridge.geodesy import DEGE7_PER_DEG, GeoPoint, LocalTangentPlane
-from sim_bridge.state import Vec3, VehicleState
+from fcu.mission.flight_modes import FlightMode, decode_main_sub
+from fcu.mission.navigator import Navigator
+from fcu.mission.protocol import MissionServer
+from fcu.telemetry.streams import StreamScheduler
+from sim_bridge.common.frames import euler_ned_frd_to_enu_flu
+from sim_bridge.common.geodesy import DEGE7_PER_DEG, GeoPoint, LocalTangentPlane
+from sim_bridge.common.state import Vec3, VehicleState
 
 FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM p2: override checks / disarm in flight (§2.4)
 AUTOPILOT_VERSION_ID = mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION

@@ -27,8 +27,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fcu import commander as cmd
 from fcu.commander import ArmCheck, Commander, CommandOutcome, CommandRequest
-from fcu.control_loop import IDLE, ControlLoop, LoopOutput
-from fcu.failsafe import LinkWatch
+from fcu.control.flat_gains import FlatGains
+from fcu.control.loop import IDLE, ControlLoop, LoopOutput
 from fcu.fcu_params import (
     GCS_ACTION_HOLD,
     GCS_ACTION_LAND,
@@ -36,11 +36,18 @@ from fcu.fcu_params import (
     FcuParams,
     controller_name,
 )
-from fcu.flat_gains import FlatGains
-from fcu.flight_log import FlightLog
-from fcu.flight_modes import FlightMode, base_mode, encode
-from fcu.mission import MissionItem
-from fcu.mission_protocol import (
+from fcu.mission.failsafe import LinkWatch
+from fcu.mission.flight_modes import FlightMode, base_mode, encode
+from fcu.mission.items import MissionItem
+from fcu.mission.nav_params import NavParams
+from fcu.mission.navigator import (
+    CurrentChanged,
+    ItemReached,
+    Navigator,
+    NavigatorOutput,
+    StatusText,
+)
+from fcu.mission.protocol import (
     MissionServer,
     Partner,
     SendAck,
@@ -50,22 +57,21 @@ from fcu.mission_protocol import (
     SendRequestInt,
     SendStatusText,
 )
-from fcu.nav_params import NavParams
-from fcu.navigator import CurrentChanged, ItemReached, Navigator, NavigatorOutput, StatusText
-from fcu.telemetry_messages import TelemetrySnapshot, build_message
-from fcu.telemetry_streams import StreamScheduler
-from sim_bridge import hil_codec
-from sim_bridge.geodesy import LocalTangentPlane
-from sim_bridge.lockstep_wait import SpinWait
-from sim_bridge.mavlink_codec import layout_of, pack_frame
-from sim_bridge.mavlink_link import Router, UdpLink, message_target
-from sim_bridge.param_server import ParameterServer
-from sim_bridge.param_service import PARAM_MESSAGES, addressed_to, handle_param_message
-from sim_bridge.signing import KEY_LEN_B
-from sim_bridge.state import VehicleState
-from sim_bridge.statustext import StatusTexts
-from sim_bridge.step_costs import TURN_AROUND, StepCosts
-from sim_bridge.vehicle import VehicleParams
+from fcu.telemetry.flight_log import FlightLog
+from fcu.telemetry.messages import TelemetrySnapshot, build_message
+from fcu.telemetry.streams import StreamScheduler
+from sim_bridge.common.geodesy import LocalTangentPlane
+from sim_bridge.common.state import VehicleState
+from sim_bridge.common.step_costs import TURN_AROUND, StepCosts
+from sim_bridge.plant.vehicle import VehicleParams
+from sim_bridge.wire import hil_codec
+from sim_bridge.wire.codec import layout_of, pack_frame
+from sim_bridge.wire.link import Router, UdpLink, message_target
+from sim_bridge.wire.lockstep_wait import SpinWait
+from sim_bridge.wire.param_server import ParameterServer
+from sim_bridge.wire.param_service import PARAM_MESSAGES, addressed_to, handle_param_message
+from sim_bridge.wire.signing import KEY_LEN_B
+from sim_bridge.wire.statustext import StatusTexts
 
 AUTOPILOT_COMPONENT_ID = 1  # QGC and MAVSDK only take component 1 for the autopilot (§2.1)
 HEARTBEAT_PERIOD_S = 1.0

@@ -1,16 +1,17 @@
 """The FCU's own parameter table: controller choice and failsafes.
 
-The other FCU tables are the nominal vehicle model (:class:`sim_bridge.vehicle.VehicleParams`),
-the flat controllers' gains (:class:`fcu.flat_gains.FlatGains`) and the navigator's limits
-(:class:`fcu.nav_params.NavParams`); the parameter server serves all of them.
+The other FCU tables are the nominal vehicle model
+(:class:`sim_bridge.plant.vehicle.VehicleParams`), the flat controllers' gains
+(:class:`fcu.control.flat_gains.FlatGains`) and the navigator's limits
+(:class:`fcu.mission.nav_params.NavParams`); the parameter server serves all of them.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fcu.controllers import CONTROLLERS
-from sim_bridge.params import param
+from fcu.control.controllers import CONTROLLERS
+from sim_bridge.common.params import param
 
 # FS_GCS_ACTION values, numbered as PX4's NAV_DLL_ACT (mavlink-protocol.md §6.2).
 GCS_ACTION_NONE = 0

@@ -34,7 +34,7 @@ from gcs.param_client import apply_params, get_param, list_params, set_param, to
 from gcs.params_file import ParamsFileError, load_params_file, save_params_file
 from gcs.recording import GcsRecording
 from sim_bridge.arg_types import finite_float, positive_float, system_id
-from sim_bridge.signing import SigningKeyError, load_key_file
+from sim_bridge.wire.signing import SigningKeyError, load_key_file
 
 EXIT_VEHICLE = 1
 EXIT_BAD_INPUT = 2

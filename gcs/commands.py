@@ -6,7 +6,7 @@ keeps the wait open. Anything but ``ACCEPTED`` is a :class:`CommandError` whose 
 the result and quotes the FCU's STATUSTEXT explaining it, when it sent one.
 
 Modes are set with ``MAV_CMD_DO_SET_MODE`` carrying the PX4 main and sub mode (§2.5), decoded
-and encoded by :mod:`fcu.flight_modes`, the one table of the PX4 layout in this project.
+and encoded by :mod:`fcu.mission.flight_modes`, the one table of the PX4 layout in this project.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.flight_modes import FlightMode, decode, parse_mode_name
+from fcu.mission.flight_modes import FlightMode, decode, parse_mode_name
 from gcs.link import GcsError, GcsLink, Message
 
 ACK_TIMEOUT_S = 0.5  # MAVSDK's per-send timeout (§0 item 5)

@@ -18,13 +18,13 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.flight_modes import FlightMode
-from fcu.telemetry_messages import TYPE_MASK_ALL_VALID
+from fcu.mission.flight_modes import FlightMode
 from gcs.commands import heartbeat_armed, heartbeat_mode, start_mission
 from gcs.ftp_client import upload_gust_profile
 from gcs.link import SIM_COMPONENT_ID, GcsError, GcsLink, GcsTimeoutError
 from gcs.mission_client import upload_mission
 from gcs.mission_files import MissionFile
+from sim_bridge.wire.telemetry_names import TYPE_MASK_ALL_VALID
 
 LANDING_COMMANDS = (mavlink2.MAV_CMD_NAV_LAND, mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH)
 DEFAULT_MISSION_PATH = Path(__file__).resolve().parent / "missions" / "jezero_survey.plan"

@@ -1,6 +1,6 @@
 """The ground station's MAVLink FTP client: gust-profile upload to the simulator (§4, §0 item 6).
 
-The simulator (component 25) serves its gust folder as ``/gust`` (``sim_bridge.ftp_server``).
+The simulator (component 25) serves its gust folder as ``/gust`` (``sim_bridge.wire.ftp_server``).
 This client is strictly stop-and-wait, as MAVSDK's: one request outstanding; a reply counts
 only when it comes from component 25 of the vehicle, is addressed to our own ids, carries the
 request's ``seq_number + 1`` and echoes its opcode. Anything else (telemetry, stale or
@@ -16,7 +16,7 @@ When the session of a ``.json`` file closes the simulator validates and applies 
 in a STATUSTEXT ("gust profile NAME applied"); it refuses an invalid one with NAK Fail and
 "gusts refused: ...", which :class:`FtpError` quotes.
 
-The payload codec is the server's own (:class:`sim_bridge.ftp_server.FtpPayload`), so both
+The payload codec is the server's own (:class:`sim_bridge.wire.ftp_server.FtpPayload`), so both
 ends share one layout. Every failure is an :class:`FtpError` whose message is one sentence.
 """
 
@@ -32,8 +32,8 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from gcs.link import SIM_COMPONENT_ID, GcsError, GcsLink, Message
-from sim_bridge.ftp_server import MAX_DATA_LEN, MAX_FILE_BYTES, FtpPayload, NakCode, Opcode
-from sim_bridge.gust_profile import GustProfileError, parse_gust_profile_json
+from sim_bridge.environment.gust_profile import GustProfileError, parse_gust_profile_json
+from sim_bridge.wire.ftp_server import MAX_DATA_LEN, MAX_FILE_BYTES, FtpPayload, NakCode, Opcode
 
 REPLY_TIMEOUT_S = 0.5  # MAVSDK's FTP timeout (its system timeout, §4.3), wall clock
 # MAVSDK makes 10 FTP retries (§0 item 5); a request and its reply both get through a link

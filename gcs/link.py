@@ -11,7 +11,7 @@ PX4-style SITL sends its GCS link) plus what every client of it needs:
 * :meth:`GcsLink.wait` returns the first matching message or raises :class:`GcsTimeoutError`,
   a sentence saying what did not arrive and the last such message seen;
 * with a signing key it signs what it sends and ignores (counts) frames from the vehicle that
-  are not signed with it (MAVLink 2 signing, mavlink-protocol.md §4.4; sim_bridge/signing.py).
+  are not signed with it (MAVLink 2 signing, mavlink-protocol.md §4.4; sim_bridge/wire/signing.py).
 
 The protocol clients (commands, missions, parameters, FTP) build on :meth:`send` and
 :meth:`wait`; none of them opens a socket of its own.
@@ -29,7 +29,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sim_bridge.signing import KEY_LEN_B, LinkSigning, SigningCounters
+from sim_bridge.wire.signing import KEY_LEN_B, LinkSigning, SigningCounters
 
 DEFAULT_URL = "udpin:127.0.0.1:14550"
 GCS_SYSTEM_ID = 255

@@ -24,7 +24,7 @@ from functools import partial
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.mission import MissionItem
+from fcu.mission.items import MissionItem
 from gcs.link import GcsError, GcsLink, GcsTimeoutError, Message
 
 # §2.6 "Timeouts / retries": the spec's default is 1500 ms with 5 retries, MAVSDK's 0.5 s with

@@ -1,11 +1,11 @@
 """Mission files: QGroundControl ``.plan`` JSON and ``QGC WPL 110`` text (mavlink-protocol.md §5).
 
-Parsers take text and return a :class:`MissionFile` of :class:`fcu.mission.MissionItem` (the
+Parsers take text and return a :class:`MissionFile` of :class:`fcu.mission.items.MissionItem` (the
 ``MISSION_ITEM_INT`` mirror, §2.6); writers do the reverse. Only :func:`load_mission_file`
 touches the file system. Every problem with the input is a :class:`MissionFileError` whose
 message is one sentence naming the file, the line or item and the problem.
 
-Coordinates follow ``fcu.mission``: in the global frames 0, 3, 5 and 6 the files carry degrees
+Coordinates follow ``fcu.mission.items``: in the global frames 0, 3, 5 and 6 the files carry degrees
 and the items degE7 integers; in LOCAL_NED the files carry metres and the items metres x 1e4;
 in frame MISSION x and y are 0 (the item has no position).
 
@@ -27,10 +27,10 @@ from typing import Any, Literal
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.mission import GLOBAL_FRAMES, MissionItem, validate_mission
+from fcu.mission.items import GLOBAL_FRAMES, MissionItem, validate_mission
 from gcs.text_files import read_small_text
-from sim_bridge.geodesy import DEGE7_PER_DEG, GeoPoint, to_degE7
-from sim_bridge.strict_json import DuplicateKeyError, unique_keys
+from sim_bridge.common.geodesy import DEGE7_PER_DEG, GeoPoint, to_degE7
+from sim_bridge.common.strict_json import DuplicateKeyError, unique_keys
 
 MAX_FILE_BYTES = 1_000_000  # a 500-item mission is ~60 kB as .plan; larger is not a mission
 WPL_HEADER = "QGC WPL 110"
@@ -419,7 +419,7 @@ def parse_mission_text(text: str, name: str = "<mission>") -> MissionFile:
 
 
 def check_mission(mf: MissionFile, name: str = "<mission>") -> None:
-    """Refuse a mission the FCU would refuse (``fcu.mission.validate_mission``) before upload.
+    """Refuse a mission the FCU would refuse (``fcu.mission.items.validate_mission``) before upload.
 
     Item numbers in the message are mission seq numbers (for WPL: the line INDEX minus 1).
     """

@@ -19,9 +19,9 @@ from typing import TextIO
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.telemetry_messages import FESO_DEBUG_NAME, TYPE_MASK_ALL_VALID
 from gcs.commands import heartbeat_armed, heartbeat_mode
 from gcs.link import AUTOPILOT_COMPONENT_ID, GcsLink, Message
+from sim_bridge.wire.telemetry_names import FESO_DEBUG_NAME, TYPE_MASK_ALL_VALID
 
 REFRESH_S = 0.5
 STALE_S = 3.0  # a value older than this is shown as stale: the stream stopped

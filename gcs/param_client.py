@@ -10,7 +10,7 @@
   STATUSTEXT refusal when one arrived.
 * Non-float values travel bytewise in the float field (the FCU advertises
   MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE); the encoder and decoder are the ones the
-  FCU and the simulator use, :mod:`sim_bridge.param_server`.
+  FCU and the simulator use, :mod:`sim_bridge.wire.param_server`.
 * :func:`apply_params` loads the rows of a ``.params`` file (:mod:`gcs.params_file`) into the
   vehicle, writing only what differs.
 
@@ -34,14 +34,14 @@ from gcs.link import (
     Message,
 )
 from gcs.params_file import ParamRow, as_float32, value_text
-from sim_bridge.param_server import (
+from sim_bridge.common.params import PARAM_NAME_MAX_CHARS
+from sim_bridge.wire.param_server import (
     MAV_PARAM_TYPE_INT32,
     MAV_PARAM_TYPE_REAL32,
     decode_bytewise,
     encode_bytewise,
 )
-from sim_bridge.param_service import param_name
-from sim_bridge.params import PARAM_NAME_MAX_CHARS
+from sim_bridge.wire.param_service import param_name
 
 PARAM_TIMEOUT_S = 0.5  # MAVSDK mavlink_parameter_client: per get/set attempt
 # Resends after the first attempt. MAVSDK makes 5, but a request and its PARAM_VALUE both get

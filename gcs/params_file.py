@@ -29,8 +29,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gcs.text_files import read_small_text
-from sim_bridge.param_server import MAV_PARAM_TYPE_REAL32, encode_bytewise
-from sim_bridge.params import PARAM_NAME_MAX_CHARS
+from sim_bridge.common.params import PARAM_NAME_MAX_CHARS
+from sim_bridge.wire.param_server import MAV_PARAM_TYPE_REAL32, encode_bytewise
 
 MAX_FILE_BYTES = 1_000_000  # QGC's PX4 table (~1500 rows) is ~50 kB; larger is not a params file
 COLUMNS = 5

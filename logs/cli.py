@@ -17,7 +17,7 @@ from pathlib import Path
 
 from logs.reader import LogError, open_log, recover_log
 from logs.topics import LINK_ENDS, NS_PER_S, NS_PER_USEC, log_time_ns, sim_time_s
-from sim_bridge.speed_factor import parse_speed
+from sim_bridge.common.speed_factor import parse_speed
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2

@@ -1,9 +1,10 @@
 """The tracking figures of a flight, rebuilt from its MCAP log.
 
-Works on the logs of both writers of :class:`fcu.flight_log.FlightLog`: ``mars-sitl simulate``
-(the in-process runner) and the SITL's FCU (``mars-sitl run``). The figures are those of
-``mars-sitl simulate``'s report, accumulated by the same :class:`TrackingAccumulator` from the
-same values in the same order, so the log of a simulate run gives back its report's figures.
+Works on the logs of both writers of :class:`fcu.telemetry.flight_log.FlightLog`:
+``mars-sitl simulate`` (the in-process runner) and the SITL's FCU (``mars-sitl run``). The
+figures are those of ``mars-sitl simulate``'s report, accumulated by the same
+:class:`TrackingAccumulator` from the same values in the same order, so the log of a simulate
+run gives back its report's figures.
 
 Topics read (JSON): ``/sim/truth/state`` (``pos_enu_m``, ``disturbance_acc_enu_mps2``, the
 disturbance actually applied), ``/fcu/ctrl/ref`` (``pos_enu_m``, the FCU's own reference),
@@ -45,9 +46,9 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from fcu.tracking_metrics import TrackingAccumulator, TrackingFigures
 from logs.reader import LogError, LogFile, decode_json, open_log
 from logs.topics import METADATA_RUN, NS_PER_S, TOPIC_CTRL_PREFIX, TOPIC_TRUTH, sim_time_s
+from logs.tracking_metrics import TrackingAccumulator, TrackingFigures
 
 TOPIC_REF = TOPIC_CTRL_PREFIX + "ref"
 TOPIC_XY = TOPIC_CTRL_PREFIX + "xy"

@@ -18,20 +18,20 @@ from pathlib import Path
 
 import numpy as np
 
-from sim_bridge.ftp_server import FtpServer
-from sim_bridge.gc_tuning import settle_after_startup
-from sim_bridge.geodesy import LocalTangentPlane
-from sim_bridge.gust_profile import GustProfileError, resolve_gust_profile
+from sim_bridge.common.gc_tuning import settle_after_startup
+from sim_bridge.common.geodesy import LocalTangentPlane
+from sim_bridge.common.params import with_params
+from sim_bridge.common.speed_factor import parse_speed
+from sim_bridge.common.stop_signal import stop_on_signals
+from sim_bridge.environment.gust_profile import GustProfileError, resolve_gust_profile
 from sim_bridge.hil_server import SIM_COMPONENT_ID, HilServer
-from sim_bridge.mavlink_link import LOOPBACK, PortInUseError, UdpLink, bind_udp
-from sim_bridge.param_server import ParameterServer
-from sim_bridge.params import with_params
-from sim_bridge.ports import instance_ports
+from sim_bridge.plant.vehicle import VehicleParams
 from sim_bridge.sim_core import SimCore
 from sim_bridge.sim_params import SEED_MAX, SEED_PARAM, SimParams
-from sim_bridge.speed_factor import parse_speed
-from sim_bridge.stop_signal import stop_on_signals
-from sim_bridge.vehicle import VehicleParams
+from sim_bridge.wire.ftp_server import FtpServer
+from sim_bridge.wire.link import LOOPBACK, PortInUseError, UdpLink, bind_udp
+from sim_bridge.wire.param_server import ParameterServer
+from sim_bridge.wire.ports import instance_ports
 
 EXIT_BAD_INPUT = 2
 EXIT_FCU_LOST = 3

@@ -35,25 +35,25 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sim_bridge import hil_codec
-from sim_bridge.actuators import ActuatorCommands, clamp_commands
-from sim_bridge.ftp_server import FtpServer
-from sim_bridge.geodesy import LocalTangentPlane
-from sim_bridge.gust_profile import (
+from sim_bridge.common.geodesy import LocalTangentPlane
+from sim_bridge.common.step_costs import TURN_AROUND, StepCosts
+from sim_bridge.environment.gust_profile import (
     GustProfileError,
     parse_gust_profile_json,
     steady_wind_profile,
 )
-from sim_bridge.lockstep_wait import SpinWait
-from sim_bridge.mavlink_codec import layout_of, pack_frame
-from sim_bridge.mavlink_link import UdpLink
-from sim_bridge.param_server import ParameterServer
-from sim_bridge.param_service import PARAM_MESSAGES, addressed_to, handle_param_message
+from sim_bridge.plant.actuators import ActuatorCommands, clamp_commands
 from sim_bridge.sim_core import Observation, SimCore
 from sim_bridge.sim_params import SEED_PARAM, WIND_PARAMS, SimParams
-from sim_bridge.statustext import StatusTexts
-from sim_bridge.step_costs import TURN_AROUND, StepCosts
-from sim_bridge.truth_record import TRUTH_ARRAY_ID, TRUTH_ARRAY_NAME, TruthSample, encode_truth
+from sim_bridge.wire import hil_codec
+from sim_bridge.wire.codec import layout_of, pack_frame
+from sim_bridge.wire.ftp_server import FtpServer
+from sim_bridge.wire.link import UdpLink
+from sim_bridge.wire.lockstep_wait import SpinWait
+from sim_bridge.wire.param_server import ParameterServer
+from sim_bridge.wire.param_service import PARAM_MESSAGES, addressed_to, handle_param_message
+from sim_bridge.wire.statustext import StatusTexts
+from sim_bridge.wire.truth_record import TRUTH_ARRAY_ID, TRUTH_ARRAY_NAME, TruthSample, encode_truth
 
 SIM_COMPONENT_ID = 25  # ARCHITECTURE.md: the simulator is component 25 behind the HIL link
 HEARTBEAT_PERIOD_S = 1.0

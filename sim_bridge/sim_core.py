@@ -22,16 +22,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_bridge.actuators import ActuatorCommands
-from sim_bridge.dynamics import CoaxialPlant
-from sim_bridge.fast_init import fast_init
-from sim_bridge.gust_profile import GustProfile
-from sim_bridge.gusts import GustModel, WindSample
-from sim_bridge.imu import Imu, ImuSample
-from sim_bridge.navigation import NavigationError
+from sim_bridge.common.fast_init import fast_init
+from sim_bridge.common.state import Vec3, VehicleState
+from sim_bridge.environment.gust_profile import GustProfile
+from sim_bridge.environment.gusts import GustModel, WindSample
+from sim_bridge.plant.actuators import ActuatorCommands
+from sim_bridge.plant.dynamics import CoaxialPlant
+from sim_bridge.plant.vehicle import VehicleParams
+from sim_bridge.sensors.imu import Imu, ImuSample
+from sim_bridge.sensors.navigation import NavigationError
 from sim_bridge.sim_params import SEED_PARAM, SimParams
-from sim_bridge.state import Vec3, VehicleState
-from sim_bridge.vehicle import VehicleParams
 
 USEC_PER_S = 1_000_000
 GROUND_ALT_M = 0.0  # the landing site is flat and at home altitude (the ENU origin)

@@ -1,11 +1,12 @@
 """Simulator parameters: sensor noise, navigation error, stall timeout, simple wind and seed.
 
-One parameter table (see :mod:`sim_bridge.params`), read and written by name through the
+One parameter table (see :mod:`sim_bridge.common.params`), read and written by name through the
 MAVLink parameter protocol of the simulator component.
 
 The simple wind settings (``SIM_WIND_SPD``, ``SIM_WIND_DIR``, ``SIM_WIND_TURB``, as in
 ArduPilot's SITL) act when one of them is *set*: the active gust profile is then replaced by the
-steady profile the three describe (:func:`sim_bridge.gust_profile.steady_wind_profile`). At
+steady profile the three describe
+(:func:`sim_bridge.environment.gust_profile.steady_wind_profile`). At
 start the ``--gusts`` profile flies whatever they say, and a later FTP upload replaces them
 again, so they describe the wind only since they were last set.
 
@@ -17,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sim_bridge.params import param
+from sim_bridge.common.params import param
 
 WIND_SPEED_PARAM = "SIM_WIND_SPD"
 WIND_FROM_PARAM = "SIM_WIND_DIR"

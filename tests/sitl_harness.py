@@ -25,8 +25,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.link import GcsLink, GcsTimeoutError
-from sim_bridge.geodesy import LocalTangentPlane, to_degE7
-from sim_bridge.ports import free_udp_ports
+from sim_bridge.common.geodesy import LocalTangentPlane, to_degE7
+from sim_bridge.wire.ports import free_udp_ports
 
 START_TIMEOUT_S = 30.0  # two Python processes importing numpy/scipy on a loaded 2-core machine
 
@@ -88,7 +88,7 @@ class Sitl:
 
 
 def mars_sitl_command(*args: str) -> list[str]:
-    return [sys.executable, "-m", "fcu.cli", *args]
+    return [sys.executable, "-m", "sitl.cli", *args]
 
 
 def start_sitl(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fcu.backstepping import (
+from fcu.control.backstepping import (
     backstepping_k,
     chain_gains,
     closed_loop_polynomial,

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from fcu.flight_tasks import BrakeTask, LandTask
-from fcu.nav_params import NavParams
-from fcu.reference import FlatReference
+from fcu.guidance.reference import FlatReference
+from fcu.mission.flight_tasks import BrakeTask, LandTask
+from fcu.mission.nav_params import NavParams
 
 
 def test_a_brake_can_start_at_any_instant_of_a_descent() -> None:

@@ -36,7 +36,7 @@ SCRATCH = Path(tempfile.mkdtemp(prefix="mars-sitl-cli-"))
 
 def mars_sitl(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "fcu.cli", *args],
+        [sys.executable, "-m", "sitl.cli", *args],
         capture_output=True,
         text=True,
         timeout=RUN_TIMEOUT_S,
@@ -48,7 +48,7 @@ def mars_sitl(*args: str) -> subprocess.CompletedProcess[str]:
 def test_console_script_is_declared() -> None:
     """The installed distribution exposes `mars-sitl` bound to the CLI's main()."""
     scripts = {ep.name: ep.value for ep in entry_points(group="console_scripts")}
-    assert scripts.get("mars-sitl") == "fcu.cli:main"
+    assert scripts.get("mars-sitl") == "sitl.cli:main"
 
 
 @pytest.mark.parametrize("controller", ["feso", "ladrc", "pid", "pid_tuned"])
@@ -71,7 +71,9 @@ def test_simulate_writes_the_report(tmp_path: Path, controller: str) -> None:
 
 def test_simulate_flies_a_waypoint_file_with_a_seed(tmp_path: Path) -> None:
     """Given the bundled survey trajectory, a gust file path and a seed, the run flies it."""
-    profile = Path(__file__).parents[1] / "sim_bridge" / "gust_profiles" / "S1_light.json"
+    profile = (
+        Path(__file__).parents[1] / "sim_bridge" / "environment" / "gust_profiles" / "S1_light.json"
+    )
     result = mars_sitl(
         "simulate",
         "--trajectory",

@@ -11,9 +11,9 @@ import functools
 
 import pytest
 
-from fcu.simulation import SimulationConfig, SimulationReport, simulate
-from fcu.trajectory import FigureEight
-from sim_bridge.gust_profile import resolve_gust_profile
+from sim_bridge.environment.gust_profile import resolve_gust_profile
+from sitl.simulation import SimulationConfig, SimulationReport, simulate
+from sitl.trajectory_files import FigureEight
 
 PROFILES = ("S1_light", "S2_moderate", "S3_severe")
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from sim_bridge.colored_noise import first_order_recursion, propagate_lower_triangular
+from sim_bridge.environment.colored_noise import first_order_recursion, propagate_lower_triangular
 
 
 @pytest.mark.parametrize("shape", [(4096,), (3, 257), (2, 3, 64)])

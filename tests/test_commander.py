@@ -32,15 +32,15 @@ from fcu.commander import (
     CommandRequest,
     SendMessage,
 )
-from fcu.flight_modes import FlightMode
-from fcu.mission import MissionItem
-from fcu.mission_protocol import MissionServer, Partner
-from fcu.nav_params import NavParams
-from fcu.navigator import Navigator, NavigatorOutput
-from fcu.reference import FlatReference
-from fcu.telemetry_streams import StreamScheduler
-from sim_bridge.geodesy import GeoPoint, LocalTangentPlane, to_degE7
-from sim_bridge.state import Vec3, VehicleState
+from fcu.guidance.reference import FlatReference
+from fcu.mission.flight_modes import FlightMode
+from fcu.mission.items import MissionItem
+from fcu.mission.nav_params import NavParams
+from fcu.mission.navigator import Navigator, NavigatorOutput
+from fcu.mission.protocol import MissionServer, Partner
+from fcu.telemetry.streams import StreamScheduler
+from sim_bridge.common.geodesy import GeoPoint, LocalTangentPlane, to_degE7
+from sim_bridge.common.state import Vec3, VehicleState
 
 NAN = math.nan
 # Home below the datum (Jezero's floor is about -2.5 km), so that an absolute altitude taken

@@ -1,4 +1,4 @@
-"""One FCU control step (fcu.control_loop): controller life cycle and the hover answer.
+"""One FCU control step (fcu.control.loop): controller life cycle and the hover answer.
 
 Known answer: at a trimmed hover (level, still, at the reference) the rotors carry the weight
 and nothing else, so each of the two rotors gives m * g_m / 2 and its normalised command is
@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import pytest
 
-from fcu.control_loop import IDLE, ControlLoop
-from fcu.controllers import CONTROLLERS
-from fcu.flat_gains import FlatGains
-from fcu.reference import FlatReference
-from sim_bridge.params import with_params
-from sim_bridge.state import VehicleState
-from sim_bridge.vehicle import VehicleParams
+from fcu.control.controllers import CONTROLLERS
+from fcu.control.flat_gains import FlatGains
+from fcu.control.loop import IDLE, ControlLoop
+from fcu.guidance.reference import FlatReference
+from sim_bridge.common.params import with_params
+from sim_bridge.common.state import VehicleState
+from sim_bridge.plant.vehicle import VehicleParams
 
 DT_S = 1.0 / 400.0  # the FCU's default control rate
 VEHICLE = VehicleParams()

@@ -58,24 +58,24 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from numeric_fingerprint import numeric_fingerprint
 from sitl_harness import HOP_PLAN, SitlPorts
 
-from fcu.controllers import CONTROLLERS
-from fcu.simulation import SimulationConfig, simulate
-from fcu.trajectory import FigureEight, resolve_trajectory
+from fcu.control.controllers import CONTROLLERS
 from gcs import commands as gcs_commands
 from gcs.link import GcsLink
 from gcs.mission_client import upload_mission
 from gcs.mission_files import parse_plan
-from sim_bridge.actuators import ActuatorCommands
-from sim_bridge.geodesy import LocalTangentPlane
-from sim_bridge.gust_profile import resolve_gust_profile
+from sim_bridge.common.geodesy import LocalTangentPlane
+from sim_bridge.common.params import with_params
+from sim_bridge.common.state import VehicleState
+from sim_bridge.environment.gust_profile import resolve_gust_profile
 from sim_bridge.hil_server import SIM_COMPONENT_ID, HilServer
-from sim_bridge.mavlink_link import UdpLink, bind_udp
-from sim_bridge.param_server import ParameterServer
-from sim_bridge.params import with_params
+from sim_bridge.plant.actuators import ActuatorCommands
+from sim_bridge.plant.vehicle import VehicleParams
 from sim_bridge.sim_core import SimCore
 from sim_bridge.sim_params import SEED_PARAM, SimParams
-from sim_bridge.state import VehicleState
-from sim_bridge.vehicle import VehicleParams
+from sim_bridge.wire.link import UdpLink, bind_udp
+from sim_bridge.wire.param_server import ParameterServer
+from sitl.simulation import SimulationConfig, simulate
+from sitl.trajectory_files import FigureEight, resolve_trajectory
 
 REFERENCE_PATH = Path(__file__).resolve().parent / "data" / "reference_flights.json"
 CHECKPOINT_STEPS = 1000

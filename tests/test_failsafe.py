@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import pytest
 
-from fcu.failsafe import LinkWatch
+from fcu.mission.failsafe import LinkWatch
 
 TIMEOUT_S = 5.0  # ArduPilot's FS_GCS_TIMEOUT default (§6.3); any positive value would do
 

@@ -7,7 +7,7 @@ import pickle
 
 import pytest
 
-from sim_bridge.fast_init import fast_init
+from sim_bridge.common.fast_init import fast_init
 
 
 @dataclasses.dataclass(frozen=True, slots=True)

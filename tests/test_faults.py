@@ -48,22 +48,22 @@ from sitl_harness import (
 )
 from test_sitl_e2e import ACCEPT_RADIUS_M, armed, in_mode, wait_altitude, wait_disarmed
 
-from fcu.cli import build_parser, launch_plan
-from fcu.flight_modes import FlightMode, decode
-from fcu.launcher import SURVIVOR_GRACE_S, Child, start_child, stop_child, wait_ready
+from fcu.mission.flight_modes import FlightMode, decode
 from logs import topics
 from logs.foxglove_schemas import log_level_from_mav_severity
 from logs.reader import open_log
 from sim_bridge import hil_server
 from sim_bridge.app import EXIT_FCU_LOST
-from sim_bridge.geodesy import LocalTangentPlane
-from sim_bridge.gust_profile import resolve_gust_profile
+from sim_bridge.common.geodesy import LocalTangentPlane
+from sim_bridge.environment.gust_profile import resolve_gust_profile
 from sim_bridge.hil_server import SIM_COMPONENT_ID, HilServer
-from sim_bridge.mavlink_link import UdpLink, bind_udp
-from sim_bridge.param_server import ParameterServer
+from sim_bridge.plant.vehicle import VehicleParams
 from sim_bridge.sim_core import SimCore
 from sim_bridge.sim_params import SimParams
-from sim_bridge.vehicle import VehicleParams
+from sim_bridge.wire.link import UdpLink, bind_udp
+from sim_bridge.wire.param_server import ParameterServer
+from sitl.cli import build_parser, launch_plan
+from sitl.launcher import SURVIVOR_GRACE_S, Child, start_child, stop_child, wait_ready
 
 CRITICAL_WITHIN_S = 1.0  # the issue: the FCU reports a dead simulator within a second
 SIM_EXIT_WITHIN_S = 5.0  # SIM_STALL_MS (1 s) to the first stall, then the closed port at once

@@ -6,14 +6,14 @@ import math
 
 import pytest
 
-from fcu.control_types import ControlOutput
-from fcu.flat_controller import FlatController
-from fcu.flat_gains import FlatGains
-from fcu.mixer import mix
-from fcu.reference import FlatReference
-from sim_bridge.dynamics import CoaxialPlant, trimmed_hover
-from sim_bridge.state import VehicleState
-from sim_bridge.vehicle import VehicleParams
+from fcu.control.control_types import ControlOutput
+from fcu.control.flat_controller import FlatController
+from fcu.control.flat_gains import FlatGains
+from fcu.control.mixer import mix
+from fcu.guidance.reference import FlatReference
+from sim_bridge.common.state import VehicleState
+from sim_bridge.plant.dynamics import CoaxialPlant, trimmed_hover
+from sim_bridge.plant.vehicle import VehicleParams
 
 VEHICLE = VehicleParams()
 DT = 1.0 / 400.0

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from fcu.flatness import (
+from fcu.control.flatness import (
     euler_accel_to_tau,
     flat_attitude,
     horizontal_acceleration,

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.flight_modes import (
+from fcu.mission.flight_modes import (
     FlightMode,
     base_mode,
     decode,

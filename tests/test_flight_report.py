@@ -15,15 +15,15 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import GroundStation, mission_item, running_sitl
 
-from fcu.cli import open_simulate_log
-from fcu.simulation import SimulationConfig, simulate
-from fcu.tracking_metrics import TrackingAccumulator, TrackingFigures
-from fcu.trajectory import FigureEight
 from logs.flight_report import TOPIC_REF, flight_figures
 from logs.reader import LogError, open_log
 from logs.recorder import Recorder
 from logs.topics import TOPIC_TRUTH, log_time_ns
-from sim_bridge.gust_profile import resolve_gust_profile
+from logs.tracking_metrics import TrackingAccumulator, TrackingFigures
+from sim_bridge.environment.gust_profile import resolve_gust_profile
+from sitl.cli import open_simulate_log
+from sitl.simulation import SimulationConfig, simulate
+from sitl.trajectory_files import FigureEight
 
 RATE_HZ = 400.0
 ORACLE_DURATION_S = 10.0

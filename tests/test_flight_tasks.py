@@ -7,7 +7,8 @@ import math
 
 import pytest
 
-from fcu.flight_tasks import (
+from fcu.guidance.reference import FlatReference
+from fcu.mission.flight_tasks import (
     BRAKE_BACKUP_MPS,
     BrakeTask,
     HoldTask,
@@ -20,11 +21,10 @@ from fcu.flight_tasks import (
     is_still,
     takeoff_task,
 )
-from fcu.landing_detector import ALT_MARGIN_M, SPEED_MAX_MPS, LandingDetector
-from fcu.nav_params import NavParams
-from fcu.reference import FlatReference
-from sim_bridge.params import param_specs
-from sim_bridge.state import VehicleState
+from fcu.mission.landing_detector import ALT_MARGIN_M, SPEED_MAX_MPS, LandingDetector
+from fcu.mission.nav_params import NavParams
+from sim_bridge.common.params import param_specs
+from sim_bridge.common.state import VehicleState
 
 PARAMS = NavParams()
 DT_S = 0.005  # sampling step of the checks below (s)

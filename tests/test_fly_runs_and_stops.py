@@ -19,7 +19,7 @@ import pytest
 from sitl_harness import HOP_PLAN, SitlPorts
 
 from logs.reader import open_log
-from sim_bridge.ports import free_udp_ports
+from sim_bridge.wire.ports import free_udp_ports
 
 # Two hop flights (~20 s of flight each, ~30 s with take-off and landing) at max speed share
 # the 2 cores: each runs at about half its usual 8-10x real time, so about 10 s of wall time;
@@ -39,7 +39,7 @@ def fly_command(tmp: Path, name: str, *extra: str) -> list[str]:
     return [
         sys.executable,
         "-m",
-        "fcu.cli",
+        "sitl.cli",
         "fly",
         str(plan),
         *extra,
@@ -269,8 +269,8 @@ def test_mars_logs_on_a_damaged_log_says_one_sentence(
 def test_the_fly_report_of_a_damaged_log_is_one_sentence(
     two_runs: tuple[Path, list[Done]], tmp_path: Path
 ) -> None:
-    from fcu.fly_report import fly_report
     from gcs.fly import FlightOutcome
+    from sitl.fly_report import fly_report
 
     damaged = tmp_path / "damaged.mcap"
     damage_a_chunk(announced_log(two_runs[1][0].stdout), damaged)

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim_bridge.frames import (
+from sim_bridge.common.frames import (
     Q_ENU_TO_NED,
     Q_FLU_TO_FRD,
     Quat,
@@ -32,7 +32,7 @@ from sim_bridge.frames import (
     rates_frd_to_flu,
     wrap_pi,
 )
-from sim_bridge.state import Vec3
+from sim_bridge.common.state import Vec3
 
 TOL = 1e-12
 MAX_PITCH_RAD = math.radians(89.0)  # keep clear of gimbal lock

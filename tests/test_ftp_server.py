@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from pymavlink.mavftp_op import FTP_OP
 
-from sim_bridge.ftp_server import (
+from sim_bridge.wire.ftp_server import (
     MAX_DATA_LEN,
     PAYLOAD_LEN,
     FtpPayload,

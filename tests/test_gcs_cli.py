@@ -20,11 +20,11 @@ from mcap.reader import make_reader
 from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import Sitl, free_udp_ports, mission_item, running_sitl
 
-from fcu.mission import MissionItem
+from fcu.mission.items import MissionItem
 from gcs.fly import DEFAULT_MISSION_PATH
 from gcs.mission_files import MissionFile, load_mission_file, to_plan
 from gcs.params_file import load_params_file
-from sim_bridge.geodesy import JEZERO_HOME
+from sim_bridge.common.geodesy import JEZERO_HOME
 
 CLI_TIMEOUT_S = 60.0  # one command: interpreter start (~1 s), connect, a short exchange
 

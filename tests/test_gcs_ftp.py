@@ -41,7 +41,7 @@ from gcs.ftp_client import (
 )
 from gcs.link import GcsLink
 from logs.reader import decode_json, open_log
-from sim_bridge.ftp_server import MAX_DATA_LEN, FtpPayload, FtpServer, NakCode, Opcode
+from sim_bridge.wire.ftp_server import MAX_DATA_LEN, FtpPayload, FtpServer, NakCode, Opcode
 
 STEADY_EAST = {
     "format": "mars-gust-profile",

@@ -21,11 +21,11 @@ from fake_vehicle import FakeVehicle
 from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import free_udp_ports, running_sitl
 
-from fcu.mission import MissionItem
+from fcu.mission.items import MissionItem
 from gcs.link import GcsLink, GcsTimeoutError
 from gcs.mission_client import MissionError, clear_mission, download_mission, upload_mission
 from gcs.mission_files import MissionFile, MissionFileError, check_mission, load_mission_file
-from sim_bridge.geodesy import JEZERO_HOME, LocalTangentPlane
+from sim_bridge.common.geodesy import JEZERO_HOME, LocalTangentPlane
 
 NAN = math.nan
 REL_ALT = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT  # what QGC writes in .plan and WPL files

@@ -42,7 +42,7 @@ from gcs.params_file import (
     save_params_file,
     write_params,
 )
-from sim_bridge.param_server import encode_bytewise
+from sim_bridge.wire.param_server import encode_bytewise
 
 INT32 = mavlink2.MAV_PARAM_TYPE_INT32
 REAL32 = mavlink2.MAV_PARAM_TYPE_REAL32

@@ -7,7 +7,7 @@ import random
 
 import pytest
 
-from sim_bridge.geodesy import (
+from sim_bridge.common.geodesy import (
     JEZERO_HOME,
     MARS_RADIUS_M,
     GeoPoint,
@@ -15,7 +15,7 @@ from sim_bridge.geodesy import (
     from_degE7,
     to_degE7,
 )
-from sim_bridge.state import Vec3
+from sim_bridge.common.state import Vec3
 
 ROUND_TRIP_TOL_M = 1e-6
 

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from sim_bridge.actuators import ActuatorCommands, unmix
-from sim_bridge.dynamics import HARD_LANDING_MPS, CoaxialPlant, rk4_step
-from sim_bridge.state import VehicleState
-from sim_bridge.vehicle import VehicleParams
+from sim_bridge.common.state import VehicleState
+from sim_bridge.plant.actuators import ActuatorCommands, unmix
+from sim_bridge.plant.dynamics import HARD_LANDING_MPS, CoaxialPlant, rk4_step
+from sim_bridge.plant.vehicle import VehicleParams
 
 VEHICLE = VehicleParams()
 DT = 1.0 / 400.0

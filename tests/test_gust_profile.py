@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 
-from sim_bridge.gust_profile import (
+from sim_bridge.environment.gust_profile import (
     BUNDLED_PROFILES,
     GustProfile,
     GustProfileError,

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_bridge.actuators import ActuatorCommands
-from sim_bridge.gust_profile import GustProfile, parse_gust_profile
+from sim_bridge.environment.gust_profile import GustProfile, parse_gust_profile
+from sim_bridge.plant.actuators import ActuatorCommands
+from sim_bridge.plant.vehicle import VehicleParams
 from sim_bridge.sim_core import SimCore
 from sim_bridge.sim_params import SimParams
-from sim_bridge.vehicle import VehicleParams
 
 STEADY_EAST_3 = {
     "format": "mars-gust-profile",

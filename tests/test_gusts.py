@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sim_bridge.gust_profile import (
+from sim_bridge.environment.gust_profile import (
     GustEvent,
     GustProfile,
     MeanWindPoint,
@@ -16,7 +16,7 @@ from sim_bridge.gust_profile import (
     mil_low_altitude_scale_lengths,
     resolve_gust_profile,
 )
-from sim_bridge.gusts import GustModel, WindSample, dryden_forming_filters
+from sim_bridge.environment.gusts import GustModel, WindSample, dryden_forming_filters
 
 DT = 1.0 / 400.0
 ORIGIN = (0.0, 0.0, 0.0)

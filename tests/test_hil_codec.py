@@ -10,18 +10,25 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sim_bridge import hil_codec
-from sim_bridge.actuators import ActuatorCommands
-from sim_bridge.dynamics import CoaxialPlant
-from sim_bridge.frames import (
+from sim_bridge.common.frames import (
     euler_enu_flu_to_ned_frd,
     euler_zyx_from_quat,
     quat_enu_flu_to_ned_frd,
     quat_from_euler_zyx,
     wrap_pi,
 )
-from sim_bridge.geodesy import JEZERO_HOME, LocalTangentPlane, to_degE7
-from sim_bridge.hil_codec import (
+from sim_bridge.common.geodesy import JEZERO_HOME, LocalTangentPlane, to_degE7
+from sim_bridge.common.rigid_body import (
+    body_rates_flu_to_euler_rates,
+    euler_rates_to_body_rates_flu,
+)
+from sim_bridge.common.state import VehicleState
+from sim_bridge.plant.actuators import ActuatorCommands
+from sim_bridge.plant.dynamics import CoaxialPlant
+from sim_bridge.plant.vehicle import VehicleParams
+from sim_bridge.sensors.imu import ImuSample
+from sim_bridge.wire import hil_codec
+from sim_bridge.wire.hil_codec import (
     HilCodecError,
     actuator_controls_armed,
     actuator_controls_fields,
@@ -31,10 +38,6 @@ from sim_bridge.hil_codec import (
     odometry_fields,
     odometry_to_state,
 )
-from sim_bridge.imu import ImuSample
-from sim_bridge.rigid_body import body_rates_flu_to_euler_rates, euler_rates_to_body_rates_flu
-from sim_bridge.state import VehicleState
-from sim_bridge.vehicle import VehicleParams
 
 VEHICLE = VehicleParams()
 G = VEHICLE.gravity_mps2

@@ -57,17 +57,17 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import GroundStation, Sitl, running_sitl
 
+from fcu.control.flat_gains import FlatGains
 from fcu.fcu_params import FcuParams
-from fcu.flat_gains import FlatGains
-from fcu.nav_params import NavParams
+from fcu.mission.nav_params import NavParams
 from gcs.commands import start_mission
 from gcs.fly import DEFAULT_MISSION_PATH, _FlightWatch, flown_items
 from gcs.mission_client import upload_mission
 from gcs.mission_files import load_mission_file
 from logs.flight_report import flight_figures
 from logs.reader import open_log
-from sim_bridge.param_server import ParameterServer
-from sim_bridge.vehicle import VehicleParams
+from sim_bridge.plant.vehicle import VehicleParams
+from sim_bridge.wire.param_server import ParameterServer
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -487,7 +487,7 @@ def _command_strategy() -> st.SearchStrategy:
 
 
 def _mode_is_real(params: tuple[float, ...]) -> bool:
-    from fcu.flight_modes import decode_main_sub
+    from fcu.mission.flight_modes import decode_main_sub
 
     base, main, sub = params[0], params[1], params[2]
     custom = math.isfinite(base) and int(base) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED

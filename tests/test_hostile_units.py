@@ -19,22 +19,22 @@ from fcu import commander as cmd
 from fcu.commander import ArmCheck, Commander, CommandRequest
 from fcu.fcu_node import FcuLinks, FcuNode
 from fcu.fcu_params import FcuParams
-from fcu.mission_protocol import MissionServer
-from fcu.nav_params import NavParams
-from fcu.navigator import Navigator
-from fcu.telemetry_messages import build_sys_status, comm_drop_rate_cpct
-from fcu.telemetry_streams import StreamScheduler
-from sim_bridge.ftp_server import FtpPayload, FtpServer, Opcode
-from sim_bridge.geodesy import LocalTangentPlane
-from sim_bridge.gust_profile import steady_wind_profile
+from fcu.mission.nav_params import NavParams
+from fcu.mission.navigator import Navigator
+from fcu.mission.protocol import MissionServer
+from fcu.telemetry.messages import build_sys_status, comm_drop_rate_cpct
+from fcu.telemetry.streams import StreamScheduler
+from sim_bridge.common.geodesy import LocalTangentPlane
+from sim_bridge.common.state import VehicleState
+from sim_bridge.environment.gust_profile import steady_wind_profile
 from sim_bridge.hil_server import SIM_COMPONENT_ID, HilServer, RejectionCounts
-from sim_bridge.mavlink_link import UdpLink, bind_udp
-from sim_bridge.param_server import ParameterServer
+from sim_bridge.plant.vehicle import VehicleParams
 from sim_bridge.sim_core import SimCore
 from sim_bridge.sim_params import SimParams
-from sim_bridge.state import VehicleState
-from sim_bridge.statustext import STATUSTEXT_CHARS
-from sim_bridge.vehicle import VehicleParams
+from sim_bridge.wire.ftp_server import FtpPayload, FtpServer, Opcode
+from sim_bridge.wire.link import UdpLink, bind_udp
+from sim_bridge.wire.param_server import ParameterServer
+from sim_bridge.wire.statustext import STATUSTEXT_CHARS
 
 LTP = LocalTangentPlane()
 

@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from sim_bridge.actuators import ActuatorCommands
-from sim_bridge.dynamics import CoaxialPlant
-from sim_bridge.imu import NOISE_BLOCK_SAMPLES, Imu
-from sim_bridge.params import ParamError, param_specs, with_params
+from sim_bridge.common.params import ParamError, param_specs, with_params
+from sim_bridge.common.state import VehicleState
+from sim_bridge.plant.actuators import ActuatorCommands
+from sim_bridge.plant.dynamics import CoaxialPlant
+from sim_bridge.plant.vehicle import VehicleParams
+from sim_bridge.sensors.imu import NOISE_BLOCK_SAMPLES, Imu
 from sim_bridge.sim_params import SimParams
-from sim_bridge.state import VehicleState
-from sim_bridge.vehicle import VehicleParams
 
 VEHICLE = VehicleParams()
 G = VEHICLE.gravity_mps2

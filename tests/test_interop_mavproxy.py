@@ -46,14 +46,14 @@ from pymavlink import mavftp, mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import Sitl, free_udp_ports, running_sitl
 
-from fcu.flight_modes import FlightMode, encode
-from fcu.mission import MissionItem
-from fcu.mission_protocol import MissionServer, Partner, SendAck, SendCount, SendItem
+from fcu.mission.flight_modes import FlightMode, encode
+from fcu.mission.items import MissionItem
+from fcu.mission.protocol import MissionServer, Partner, SendAck, SendCount, SendItem
 from gcs.ftp_client import list_directory, read_file
 from gcs.link import GcsLink
 from gcs.mission_client import download_mission
 from gcs.param_client import get_param
-from sim_bridge.ftp_server import FtpPayload, FtpServer, NakCode, Opcode
+from sim_bridge.wire.ftp_server import FtpPayload, FtpServer, NakCode, Opcode
 
 SIM_COMPONENT_ID = 25
 # MAVProxy's modules for what the tests do; the default list adds terrain, rally, fence ...

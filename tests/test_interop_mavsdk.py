@@ -47,8 +47,8 @@ from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 from sitl_harness import Sitl, running_sitl
 
 from gcs.fly import DEFAULT_MISSION_PATH
-from sim_bridge.geodesy import GeoPoint, LocalTangentPlane
-from sim_bridge.gust_profile import bundled_profile_path
+from sim_bridge.common.geodesy import GeoPoint, LocalTangentPlane
+from sim_bridge.environment.gust_profile import bundled_profile_path
 
 BUNDLED_PLAN = DEFAULT_MISSION_PATH
 GUST_EXAMPLE = bundled_profile_path("S1_light")

@@ -1,4 +1,4 @@
-"""Starting and stopping the two SITL processes (fcu.launcher), with real child processes.
+"""Starting and stopping the two SITL processes (sitl.launcher), with real child processes.
 
 The children are small Python modules written to a temporary directory put on PYTHONPATH, so
 ``start_child`` runs them exactly as it runs ``sim_bridge`` and ``fcu`` (``python -m``). Every
@@ -22,8 +22,8 @@ from pathlib import Path
 
 import pytest
 
-from fcu import launcher
-from fcu.launcher import Child, LaunchError, start_child, stop_child, wait_ready
+from sitl import launcher
+from sitl.launcher import Child, LaunchError, start_child, stop_child, wait_ready
 
 CHILD_LIFETIME_S = 20  # the longest any child lives on its own
 START_TIMEOUT_S = 10.0  # for children that do print ready; see the module docstring

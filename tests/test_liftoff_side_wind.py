@@ -21,16 +21,16 @@ from dataclasses import dataclass
 
 import pytest
 
-from fcu.control_loop import ControlLoop
-from fcu.controllers import make_controller
-from fcu.flat_gains import FlatGains
-from fcu.flight_tasks import LandTask, takeoff_task
-from fcu.mixer import mix
-from fcu.nav_params import NavParams
-from fcu.reference import FlatReference
-from sim_bridge.dynamics import CoaxialPlant, trimmed_hover
-from sim_bridge.state import VehicleState
-from sim_bridge.vehicle import VehicleParams
+from fcu.control.controllers import make_controller
+from fcu.control.flat_gains import FlatGains
+from fcu.control.loop import ControlLoop
+from fcu.control.mixer import mix
+from fcu.guidance.reference import FlatReference
+from fcu.mission.flight_tasks import LandTask, takeoff_task
+from fcu.mission.nav_params import NavParams
+from sim_bridge.common.state import VehicleState
+from sim_bridge.plant.dynamics import CoaxialPlant, trimmed_hover
+from sim_bridge.plant.vehicle import VehicleParams
 
 DT_S = 1.0 / 400.0
 VEHICLE = VehicleParams()

@@ -1,4 +1,4 @@
-"""Sequence numbers per link and per sender (sim_bridge.mavlink_codec.FrameHeader and
+"""Sequence numbers per link and per sender (sim_bridge.wire.codec.FrameHeader and
 UdpLink.forward): a routed frame renumbered with a valid CRC, one counter per source, the wrap
 at 255, and signed frames renumbered only where this end may sign them again.
 
@@ -17,8 +17,8 @@ import pytest
 from pymavlink.dialects.v10 import common as mavlink1
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sim_bridge.mavlink_codec import FrameHeader, layout_of, pack_frame
-from sim_bridge.mavlink_link import LOOPBACK, UdpLink, bind_udp
+from sim_bridge.wire.codec import FrameHeader, layout_of, pack_frame
+from sim_bridge.wire.link import LOOPBACK, UdpLink, bind_udp
 
 RECEIVE_TIMEOUT_S = 2.0
 KEY = bytes(range(100, 132))

@@ -32,8 +32,8 @@ from lossy_link import DirectionCounters, Impairment, LossyLink
 from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import Sitl, SitlPorts, free_udp_ports, mission_item, running_sitl
 
-from fcu.mission import MissionItem
-from fcu.mission_protocol import (
+from fcu.mission.items import MissionItem
+from fcu.mission.protocol import (
     ITEM_TIMEOUT_S,
     MAX_RETRIES,
     PROTOCOL_TIMEOUT_S,
@@ -53,7 +53,7 @@ from gcs.mission_client import download_mission, upload_mission
 from gcs.mission_files import load_mission_file
 from gcs.param_client import PARAM_RETRIES, PARAM_TIMEOUT_S, get_param, set_param
 from gcs.params_file import as_float32
-from sim_bridge.gust_profile import bundled_profile_path
+from sim_bridge.environment.gust_profile import bundled_profile_path
 
 SURVEY_PLAN = DEFAULT_MISSION_PATH
 GUST_PROFILE = bundled_profile_path("S1_light")

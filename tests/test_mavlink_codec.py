@@ -1,6 +1,6 @@
 """The fast MAVLink 2 codec gives pymavlink's bytes and messages, and defers to it otherwise.
 
-The lockstep hot path packs and parses HIL frames with sim_bridge/mavlink_codec.py. Every
+The lockstep hot path packs and parses HIL frames with sim_bridge/wire/codec.py. Every
 frame must stay valid MAVLink 2 that pymavlink parses, byte for byte what pymavlink packs (but
 for the sequence number, which now counts frames), and anything not plainly valid must be left
 to pymavlink's parser so that malformed input is counted exactly as before.
@@ -16,9 +16,9 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sim_bridge import mavlink_codec
-from sim_bridge.lockstep_wait import TRIAL_BLOCK_WAITS, TRIAL_BLOCKS, SpinWait
-from sim_bridge.mavlink_link import UdpLink
+from sim_bridge.wire import codec as mavlink_codec
+from sim_bridge.wire.link import UdpLink
+from sim_bridge.wire.lockstep_wait import TRIAL_BLOCK_WAITS, TRIAL_BLOCKS, SpinWait
 
 HIL_MESSAGES = (
     mavlink2.MAVLink_odometry_message,

@@ -1,4 +1,4 @@
-"""MAVLink 2 over UDP (sim_bridge.mavlink_link): the link on real loopback sockets, and routing.
+"""MAVLink 2 over UDP (sim_bridge.wire.link): the link on real loopback sockets, and routing.
 
 Every socket is a real one bound to an ephemeral loopback port; every wait for a datagram is
 bounded by RECEIVE_TIMEOUT_S. Loopback delivers a datagram in microseconds, so 2 s is only
@@ -15,8 +15,8 @@ from collections.abc import Iterator
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sim_bridge import mavlink_link
-from sim_bridge.mavlink_link import (
+from sim_bridge.wire import link as mavlink_link
+from sim_bridge.wire.link import (
     LOOPBACK,
     PortInUseError,
     Router,

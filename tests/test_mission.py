@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.mission import MissionItem, MissionResult, validate_mission
+from fcu.mission.items import MissionItem, MissionResult, validate_mission
 
 NAN = float("nan")
 # Jezero crater, as degE7 (the numbers only need to be a plausible global position)

@@ -13,9 +13,8 @@ from dataclasses import dataclass, field
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.flight_tasks import TaskKind
-from fcu.mission import MissionItem, validate_mission
-from fcu.mission_executor import (
+from fcu.guidance.reference import FlatReference
+from fcu.mission.executor import (
     CurrentChanged,
     ItemReached,
     MissionExecutor,
@@ -23,10 +22,11 @@ from fcu.mission_executor import (
     item_position_enu,
     yaw_enu_from_mission_deg,
 )
-from fcu.nav_params import NavParams
-from fcu.reference import FlatReference
-from sim_bridge.geodesy import JEZERO_HOME, GeoPoint, LocalTangentPlane, to_degE7
-from sim_bridge.state import Vec3, VehicleState
+from fcu.mission.flight_tasks import TaskKind
+from fcu.mission.items import MissionItem, validate_mission
+from fcu.mission.nav_params import NavParams
+from sim_bridge.common.geodesy import JEZERO_HOME, GeoPoint, LocalTangentPlane, to_degE7
+from sim_bridge.common.state import Vec3, VehicleState
 
 LTP = LocalTangentPlane(JEZERO_HOME)
 DT_S = 0.01  # the executor is time-based; 100 Hz resolves every gate below

@@ -9,7 +9,7 @@ from dataclasses import replace
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.mission import MissionItem
+from fcu.mission.items import MissionItem
 from gcs.mission_files import (
     MAX_FILE_BYTES,
     MissionFile,
@@ -22,7 +22,7 @@ from gcs.mission_files import (
     to_plan,
     to_wpl,
 )
-from sim_bridge.geodesy import JEZERO_HOME, to_degE7
+from sim_bridge.common.geodesy import JEZERO_HOME, to_degE7
 
 NAN = math.nan
 REL_ALT = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT

@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.mission import MissionItem, validate_mission
-from fcu.mission_protocol import (
+from fcu.mission.items import MissionItem, validate_mission
+from fcu.mission.protocol import (
     DOWNLOAD_IDLE_TIMEOUT_S,
     ITEM_TIMEOUT_S,
     MAX_RETRIES,

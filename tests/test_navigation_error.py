@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from sim_bridge.navigation import (
+from sim_bridge.common.state import VehicleState
+from sim_bridge.sensors.navigation import (
     ROBUST_BANDWIDTH_RAD_S,
     ROBUST_SIGMA_M,
     ROBUST_WHITE_SIGMA_M,
     NavigationError,
 )
-from sim_bridge.state import VehicleState
 
 DT = 1.0 / 400.0
 TRUTH = VehicleState(0.0, (1.0, -2.0, 5.0), (0.3, 0.2, -0.1), (0.05, -0.02, 0.7), (0.1, 0.2, 0.3))

@@ -1,6 +1,6 @@
 """The navigator: mode logic and refusals, then closed-loop flights with the real plant.
 
-The closed loop is that of fcu.simulation: CoaxialPlant + the "feso" controller + the FCU
+The closed loop is that of sitl.simulation: CoaxialPlant + the "feso" controller + the FCU
 mixer at 400 Hz, still air, ideal navigation, a flat ground at z = 0 (skid contact) unless a
 test says otherwise. The controller is rebuilt each time the reference comes back from None,
 as the app resets it. Every loop is bounded by a simulated-time timeout with a stated reason.
@@ -21,27 +21,27 @@ from collections.abc import Callable
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.controllers import make_controller
-from fcu.flat_gains import FlatGains
-from fcu.flight_modes import FlightMode
-from fcu.landing_detector import LandingDetector
-from fcu.mission import MissionItem, validate_mission
-from fcu.mission_executor import item_position_enu
-from fcu.mixer import mix
-from fcu.nav_params import NavParams
-from fcu.navigator import (
+from fcu.control.controllers import make_controller
+from fcu.control.flat_gains import FlatGains
+from fcu.control.mixer import mix
+from fcu.mission.executor import item_position_enu
+from fcu.mission.flight_modes import FlightMode
+from fcu.mission.items import MissionItem, validate_mission
+from fcu.mission.landing_detector import LandingDetector
+from fcu.mission.nav_params import NavParams
+from fcu.mission.navigator import (
     CurrentChanged,
     ItemReached,
     Navigator,
     NavigatorOutput,
     StatusText,
 )
-from sim_bridge.actuators import ActuatorCommands
-from sim_bridge.dynamics import CoaxialPlant
-from sim_bridge.geodesy import JEZERO_HOME, LocalTangentPlane, to_degE7
-from sim_bridge.params import with_params
-from sim_bridge.state import Vec3, VehicleState
-from sim_bridge.vehicle import VehicleParams
+from sim_bridge.common.geodesy import JEZERO_HOME, LocalTangentPlane, to_degE7
+from sim_bridge.common.params import with_params
+from sim_bridge.common.state import Vec3, VehicleState
+from sim_bridge.plant.actuators import ActuatorCommands
+from sim_bridge.plant.dynamics import CoaxialPlant
+from sim_bridge.plant.vehicle import VehicleParams
 
 DT_S = 1.0 / 400.0
 LTP = LocalTangentPlane(JEZERO_HOME)

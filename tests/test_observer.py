@@ -8,7 +8,7 @@ import struct
 import numpy as np
 import pytest
 
-from fcu.observer import (
+from fcu.control.observer import (
     ExtendedStateObserver,
     design_observer,
     propagate_chain,

@@ -6,16 +6,16 @@ import math
 
 import pytest
 
-from fcu.flat_gains import FlatGains
-from fcu.pid import PidGains
-from sim_bridge.param_server import (
+from fcu.control.flat_gains import FlatGains
+from fcu.control.pid import PidGains
+from sim_bridge.plant.vehicle import VehicleParams
+from sim_bridge.wire.param_server import (
     MAV_PARAM_TYPE_INT32,
     MAV_PARAM_TYPE_REAL32,
     ParameterServer,
     decode_bytewise,
     encode_bytewise,
 )
-from sim_bridge.vehicle import VehicleParams
 
 
 @pytest.fixture

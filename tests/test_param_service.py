@@ -1,4 +1,4 @@
-"""The parameter protocol on the wire (sim_bridge.param_service, mavlink-protocol.md §2.7).
+"""The parameter protocol on the wire (sim_bridge.wire.param_service, mavlink-protocol.md §2.7).
 
 Requests are real MAVLink 2 messages: built, packed by a ground station's codec (255, 190) and
 parsed back by a fresh codec, so the service sees exactly what a UDP link delivers. The
@@ -13,15 +13,19 @@ import struct
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sim_bridge.param_server import MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32, ParameterServer
-from sim_bridge.param_service import (
+from sim_bridge.common.params import param_specs
+from sim_bridge.sim_params import SimParams
+from sim_bridge.wire.param_server import (
+    MAV_PARAM_TYPE_INT32,
+    MAV_PARAM_TYPE_REAL32,
+    ParameterServer,
+)
+from sim_bridge.wire.param_service import (
     ParamReply,
     addressed_to,
     handle_param_message,
     param_name,
 )
-from sim_bridge.params import param_specs
-from sim_bridge.sim_params import SimParams
 
 NAMES = [spec.name for spec in param_specs(SimParams())]
 DEFAULTS = {spec.name: getattr(SimParams(), spec.field) for spec in param_specs(SimParams())}

@@ -1,6 +1,8 @@
-"""The PX4-style cascaded PID baseline (fcu/pid.py) against known answers and in closed loop.
+"""The PX4-style cascaded PID baseline (fcu/control/pid.py) against known answers and in
+closed loop.
 
-Closed-loop runs fly the true plant (sim_bridge.dynamics.CoaxialPlant, RK4) through the FCU mixer
+Closed-loop runs fly the true plant (sim_bridge.plant.dynamics.CoaxialPlant, RK4) through the
+FCU mixer
 at 400 Hz, as in CONTROL.md §9, with nominal parameters and no wind unless stated.
 """
 
@@ -11,14 +13,14 @@ from dataclasses import dataclass
 
 import pytest
 
-from fcu.control_types import Controller, ControlOutput
-from fcu.mixer import mix
-from fcu.pid import PID_TUNED, CascadedPid, PidGains, desired_roll_pitch
-from fcu.reference import FlatReference
-from sim_bridge.dynamics import CoaxialPlant
-from sim_bridge.params import PARAM_NAME_MAX_CHARS, param_specs, param_values
-from sim_bridge.state import Vec3, VehicleState
-from sim_bridge.vehicle import VehicleParams
+from fcu.control.control_types import Controller, ControlOutput
+from fcu.control.mixer import mix
+from fcu.control.pid import PID_TUNED, CascadedPid, PidGains, desired_roll_pitch
+from fcu.guidance.reference import FlatReference
+from sim_bridge.common.params import PARAM_NAME_MAX_CHARS, param_specs, param_values
+from sim_bridge.common.state import Vec3, VehicleState
+from sim_bridge.plant.dynamics import CoaxialPlant
+from sim_bridge.plant.vehicle import VehicleParams
 
 VEHICLE = VehicleParams()
 DT_S = 1.0 / 400.0  # control and simulation rate of CONTROL.md §9

@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from fcu.control_types import ModelInputs
-from fcu.mixer import mix
-from sim_bridge.actuators import ActuatorCommands, unmix
-from sim_bridge.dynamics import CoaxialPlant, derivatives, rk4_step
-from sim_bridge.params import ParamError, param_specs, param_values, with_params
-from sim_bridge.state import VehicleState
-from sim_bridge.vehicle import VehicleParams
+from fcu.control.control_types import ModelInputs
+from fcu.control.mixer import mix
+from sim_bridge.common.params import ParamError, param_specs, param_values, with_params
+from sim_bridge.common.state import VehicleState
+from sim_bridge.plant.actuators import ActuatorCommands, unmix
+from sim_bridge.plant.dynamics import CoaxialPlant, derivatives, rk4_step
+from sim_bridge.plant.vehicle import VehicleParams
 
 VEHICLE = VehicleParams()
 DT = 1.0 / 400.0

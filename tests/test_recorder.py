@@ -71,7 +71,7 @@ from logs.topics import (
     decoded_topic,
     raw_topic,
 )
-from sim_bridge.frames import quat_rotate
+from sim_bridge.common.frames import quat_rotate
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DT_NS = 10_000_000  # 0.01 s steps

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from fcu.cli import build_parser, launch_plan
-from sim_bridge.ports import VehiclePorts
+from sim_bridge.wire.ports import VehiclePorts
+from sitl.cli import build_parser, launch_plan
 
 
 @pytest.mark.parametrize(

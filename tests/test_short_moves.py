@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fcu.trajectory_base import SMOOTHSTEP_D4_PEAK, smoothstep_c4
-from fcu.trajectory_hermite import SNAP_MAX_MPS4
-from fcu.trajectory_waypoints import Waypoint, WaypointTrajectory
+from fcu.guidance.base import SMOOTHSTEP_D4_PEAK, smoothstep_c4
+from fcu.guidance.hermite import SNAP_MAX_MPS4
+from fcu.guidance.waypoints import Waypoint, WaypointTrajectory
 
 
 def test_the_smoothstep_snap_peak_constant() -> None:

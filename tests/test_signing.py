@@ -22,11 +22,10 @@ from mcap.reader import make_reader
 from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import GroundStation, Sitl, running_sitl
 
-from fcu import cli as sitl_cli
 from gcs import cli as gcs_cli
 from logs.raw_frame import decode_raw_frame
-from sim_bridge.mavlink_link import LOOPBACK, UdpLink, bind_udp
-from sim_bridge.signing import (
+from sim_bridge.wire.link import LOOPBACK, UdpLink, bind_udp
+from sim_bridge.wire.signing import (
     NEW_STREAM_WINDOW,
     TIMESTAMP_UNITS_PER_S,
     LinkSigning,
@@ -37,6 +36,7 @@ from sim_bridge.signing import (
     wall_timestamp,
     write_key_file,
 )
+from sitl import cli as sitl_cli
 
 KEY = hashlib.sha256(b"mars helicopter test passphrase").digest()  # as MAVProxy derives it
 OTHER_KEY = hashlib.sha256(b"somebody else").digest()

@@ -16,8 +16,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import GroundStation, running_sitl
 
 from logs.reader import decode_json, open_log
-from sim_bridge.actuators import ActuatorCommands
-from sim_bridge.gust_profile import (
+from sim_bridge.common.params import param_specs
+from sim_bridge.environment.gust_profile import (
     GustProfile,
     GustProfileError,
     mil_low_altitude_scale_lengths,
@@ -25,8 +25,12 @@ from sim_bridge.gust_profile import (
     resolve_gust_profile,
     steady_wind_profile,
 )
-from sim_bridge.gusts import GustModel
-from sim_bridge.param_server import (
+from sim_bridge.environment.gusts import GustModel
+from sim_bridge.plant.actuators import ActuatorCommands
+from sim_bridge.plant.vehicle import VehicleParams
+from sim_bridge.sim_core import SEED_IN_FLIGHT, SimCore
+from sim_bridge.sim_params import SEED_MAX, SimParams
+from sim_bridge.wire.param_server import (
     MAV_PARAM_TYPE_INT32,
     MAV_PARAM_TYPE_REAL32,
     ParameterServer,
@@ -34,10 +38,6 @@ from sim_bridge.param_server import (
     decode_bytewise,
     encode_bytewise,
 )
-from sim_bridge.params import param_specs
-from sim_bridge.sim_core import SEED_IN_FLIGHT, SimCore
-from sim_bridge.sim_params import SEED_MAX, SimParams
-from sim_bridge.vehicle import VehicleParams
 
 SIM_COMPONENT = 25
 HOVER = ActuatorCommands(0.5, 0.5, 0.0, 0.0)

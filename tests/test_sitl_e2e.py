@@ -16,8 +16,8 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import GroundStation, SitlPorts, mars_sitl_command, mission_item, running_sitl
 
-from fcu.flight_modes import FlightMode, decode
-from sim_bridge.geodesy import GeoPoint, LocalTangentPlane, from_degE7, to_degE7
+from fcu.mission.flight_modes import FlightMode, decode
+from sim_bridge.common.geodesy import GeoPoint, LocalTangentPlane, from_degE7, to_degE7
 
 LTP = LocalTangentPlane()
 ACCEPT_RADIUS_M = 0.5

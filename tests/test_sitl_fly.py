@@ -20,9 +20,9 @@ import pytest
 from sitl_harness import SitlPorts
 from test_sitl_logging import read_all
 
-from fcu.simulation import SimulationReport
 from gcs.fly import DEFAULT_MISSION_PATH, flown_items
 from gcs.mission_files import load_mission_file
+from sitl.simulation import SimulationReport
 
 FLY_TIMEOUT_S = 240.0  # the ~75 s mission runs at ~5x real time; 4x margin for a loaded CI box
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -47,7 +47,7 @@ def fly(tmp: Path, controller: str, *extra: str) -> FlyRun:
     cmd = [
         sys.executable,
         "-m",
-        "fcu.cli",
+        "sitl.cli",
         "fly",
         *extra,
         f"--controller={controller}",
@@ -142,7 +142,7 @@ def test_an_invalid_mission_is_refused_before_anything_starts(tmp_path: Path) ->
     bad = tmp_path / "bad.waypoints"
     bad.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t18.4\t77.4\t0\t1\n1\t0\t3\t16\t0\n")
     done = subprocess.run(
-        [sys.executable, "-m", "fcu.cli", "fly", str(bad), f"--log-dir={tmp_path}"],
+        [sys.executable, "-m", "sitl.cli", "fly", str(bad), f"--log-dir={tmp_path}"],
         capture_output=True,
         text=True,
         timeout=60,

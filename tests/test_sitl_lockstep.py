@@ -31,10 +31,10 @@ from sitl_harness import (
 from test_sitl_e2e import square_mission
 
 from fcu.fcu_params import FcuParams
-from fcu.flight_modes import FlightMode, decode
-from fcu.launcher import Child, start_child, stop_child, wait_ready
-from sim_bridge import hil_codec
-from sim_bridge.actuators import ActuatorCommands
+from fcu.mission.flight_modes import FlightMode, decode
+from sim_bridge.plant.actuators import ActuatorCommands
+from sim_bridge.wire import hil_codec
+from sitl.launcher import Child, start_child, stop_child, wait_ready
 
 
 def start_module(module: str, *args: str) -> Child:

@@ -31,7 +31,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import GroundStation, SitlPorts, running_sitl
 
 from logs.reader import open_log, raw_frame_payload
-from sim_bridge.signing import write_key_file
+from sim_bridge.wire.signing import write_key_file
 
 LISTEN_S = 3.0  # ~1,000 frames per link, and 3 of the simulator's 1 Hz heartbeats
 REQUEST_PERIOD_S = 0.1  # the ground station's PARAM_REQUEST_READs: never forwarded to the API

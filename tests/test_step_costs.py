@@ -10,8 +10,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from sitl_harness import running_sitl
 
-from fcu.bench_cli import critical_path
-from sim_bridge.step_costs import TURN_AROUND, StepCosts, parse_line
+from sim_bridge.common.step_costs import TURN_AROUND, StepCosts, parse_line
+from sitl.bench.cli import critical_path
 
 
 def test_a_costs_line_reads_back() -> None:

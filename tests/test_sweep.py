@@ -18,11 +18,11 @@ from pathlib import Path
 import pytest
 from sitl_harness import HOP_PLAN
 
-from fcu.campaign import CampaignError, draw_run, load_campaign, run_id
-from fcu.cli import main
-from fcu.sweep_cli import SUMMARY_PLOT, write_summary
-from fcu.sweep_results import ROWS_NAME, ResultsFile, RunRow, parse_rows
-from fcu.sweep_runner import dask_client, fly_task, run_campaign, task_spec
+from sitl.cli import main
+from sitl.sweep.campaign import CampaignError, draw_run, load_campaign, run_id
+from sitl.sweep.cli import SUMMARY_PLOT, write_summary
+from sitl.sweep.results import ROWS_NAME, ResultsFile, RunRow, parse_rows
+from sitl.sweep.runner import dask_client, fly_task, run_campaign, task_spec
 
 pytestmark = pytest.mark.timeout(120)
 

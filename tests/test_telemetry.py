@@ -12,11 +12,10 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.flight_modes import FlightMode
-from fcu.reference import FlatReference
-from fcu.telemetry_messages import (
+from fcu.guidance.reference import FlatReference
+from fcu.mission.flight_modes import FlightMode
+from fcu.telemetry.messages import (
     BUILDERS,
-    FESO_DEBUG_NAME,
     SENSOR_IMU_BITS,
     SENSOR_NAV_BIT,
     SENSOR_PREARM_BIT,
@@ -30,14 +29,15 @@ from fcu.telemetry_messages import (
     heading_cdeg,
     rotor_pwm_us,
 )
-from fcu.telemetry_streams import (
+from fcu.telemetry.streams import (
     DEFAULT_INTERVALS_US,
     MIN_INTERVAL_US,
     StreamScheduler,
 )
-from sim_bridge.actuators import ActuatorCommands
-from sim_bridge.geodesy import MARS_RADIUS_M, GeoPoint, LocalTangentPlane, to_degE7
-from sim_bridge.state import Vec3, VehicleState
+from sim_bridge.common.geodesy import MARS_RADIUS_M, GeoPoint, LocalTangentPlane, to_degE7
+from sim_bridge.common.state import Vec3, VehicleState
+from sim_bridge.plant.actuators import ActuatorCommands
+from sim_bridge.wire.telemetry_names import FESO_DEBUG_NAME
 
 # Tolerances. Float fields travel as float32: 24-bit mantissa, relative error <= 6e-8, so
 # 1e-6 absolute covers values up to ~10 (angles, rates, metres of the test cases).

@@ -12,8 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from fcu.reference import FlatReference
-from fcu.trajectory import (
+from fcu.guidance.hermite import b_basis
+from fcu.guidance.reference import FlatReference
+from sitl.trajectory_files import (
     SMOOTHSTEP_D1_PEAK,
     SMOOTHSTEP_D2_PEAK,
     FigureEight,
@@ -30,7 +31,6 @@ from fcu.trajectory import (
     smoothstep_c4_integral,
     trajectory_to_obj,
 )
-from fcu.trajectory_hermite import b_basis
 
 # -- helpers ---------------------------------------------------------------------------------
 

@@ -12,9 +12,9 @@ import math
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sim_bridge import truth_record as tr
-from sim_bridge.state import VehicleState
-from sim_bridge.truth_record import (
+from sim_bridge.common.state import VehicleState
+from sim_bridge.wire import truth_record as tr
+from sim_bridge.wire.truth_record import (
     TRUTH_ARRAY_ID,
     TRUTH_ARRAY_NAME,
     TRUTH_FIELDS,

@@ -7,7 +7,7 @@ import socket
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sim_bridge.mavlink_link import UdpLink, bind_udp
+from sim_bridge.wire.link import UdpLink, bind_udp
 
 
 def test_a_truncated_frame_does_not_swallow_the_next_datagram() -> None:

@@ -1,0 +1,359 @@
+"""The JSON records of a flight log and their JSON Schemas (pure: dicts in, dicts out).
+
+One function per topic of LOGGING.md that the flight stack fills: what the controller was
+asked (``/fcu/ctrl/ref``), what it computed (``/fcu/ctrl/<loop>``, ``/fcu/feso/<axis>``), what
+it commanded (``/fcu/ctrl/output``), what it believed (``/fcu/nav/state``) and what really
+happened (``/sim/truth/state``, ``/sim/env/gust``). Both the SITL's FCU and the in-process
+runner log through these, so the two logs read the same. Every record carries ``t_s``, the
+flight clock (simulated seconds since arming, or since the start of an in-process run), and
+``time_usec``, the simulator's clock.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from fcu.control.control_types import ControlOutput
+from fcu.control.flat_controller import FlatController, FlatTrace
+from fcu.guidance.reference import FlatReference
+from sim_bridge.common.state import VehicleState
+from sim_bridge.plant.actuators import ActuatorCommands
+from sim_bridge.wire import truth_record as tr
+
+Record = dict[str, Any]
+
+_NUMBER = {"type": ["number", "null"]}  # NaN is written as null
+
+
+def _vector(n: int) -> dict[str, Any]:
+    return {"type": "array", "items": _NUMBER, "minItems": n, "maxItems": n}
+
+
+_KINDS: dict[str, dict[str, Any]] = {
+    "number": _NUMBER,
+    "integer": {"type": "integer"},
+    "boolean": {"type": "boolean"},
+    "string": {"type": "string"},
+    "vec2": _vector(2),
+    "vec3": _vector(3),
+    "vec4": _vector(4),
+}
+
+
+def object_schema(title: str, fields: Mapping[str, str]) -> dict[str, Any]:
+    """A JSON Schema (2020-12) for a record whose fields have the given kinds."""
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": title,
+        "type": "object",
+        "properties": {name: _KINDS[kind] for name, kind in fields.items()},
+        "required": list(fields),
+        "additionalProperties": False,
+    }
+
+
+_STAMP = {"t_s": "number", "time_usec": "integer"}
+
+
+def _stamp(t_s: float, time_usec: int) -> Record:
+    return {"t_s": t_s, "time_usec": time_usec}
+
+
+# ---- what the controller was asked and what it believed ------------------------------------
+
+REFERENCE_SCHEMA = object_schema(
+    "mars.fcu.Reference",
+    {
+        **_STAMP,
+        "pos_enu_m": "vec3",
+        "vel_enu_mps": "vec3",
+        "acc_enu_mps2": "vec3",
+        "jerk_enu_mps3": "vec3",
+        "snap_enu_mps4": "vec3",
+        "yaw_rad": "number",
+        "yaw_rate_rad_s": "number",
+        "yaw_acc_rad_s2": "number",
+    },
+)
+
+
+def reference_record(t_s: float, time_usec: int, ref: FlatReference) -> Record:
+    return {
+        **_stamp(t_s, time_usec),
+        "pos_enu_m": list(ref.pos_enu_m),
+        "vel_enu_mps": list(ref.vel_enu_mps),
+        "acc_enu_mps2": list(ref.acc_enu_mps2),
+        "jerk_enu_mps3": list(ref.jerk_enu_mps3),
+        "snap_enu_mps4": list(ref.snap_enu_mps4),
+        "yaw_rad": ref.yaw_rad,
+        "yaw_rate_rad_s": ref.yaw_rate_rad_s,
+        "yaw_acc_rad_s2": ref.yaw_acc_rad_s2,
+    }
+
+
+STATE_FIELDS = {
+    "pos_enu_m": "vec3",
+    "vel_enu_mps": "vec3",
+    "euler_rad": "vec3",
+    "euler_rate_rad_s": "vec3",
+}
+
+
+# ---- what it computed and commanded, one record per loop ------------------------------------
+# Each loop record holds the loop's measurement (the navigation solution the controller flew
+# on), its outputs after saturation with the flags, and the commands they became; the flat
+# controllers add their errors w1..w4 (reference minus the observer's estimate) and virtual
+# controls, which other controllers do not have (null).
+
+_VEC2_OR_NULL = {"type": ["array", "null"], "items": _NUMBER, "minItems": 2, "maxItems": 2}
+_VEC4_OR_NULL = {"type": ["array", "null"], "items": _NUMBER, "minItems": 4, "maxItems": 4}
+
+
+def _loop_schema(title: str, fields: Mapping[str, Any]) -> dict[str, Any]:
+    schema = object_schema(title, {**_STAMP, "controller": "string"})
+    schema["properties"].update(fields)
+    schema["required"] = list(schema["properties"])
+    return schema
+
+
+LOOP_SCHEMAS = {
+    "xy": _loop_schema(
+        "mars.fcu.LoopXY",
+        {
+            "meas_pos_m": _vector(2),
+            "meas_vel_mps": _vector(2),
+            "error_x": _VEC4_OR_NULL,
+            "error_y": _VEC4_OR_NULL,
+            "virtual_snap_mps4": _VEC2_OR_NULL,
+            "known_snap_mps4": _VEC2_OR_NULL,
+            "u_roll_pitch_rad_s2": _vector(2),
+            "saturated_roll_pitch": {"type": "array", "items": {"type": "boolean"}},
+            "cyclic_roll_pitch": _vector(2),
+            "disturbance_mps2": _vector(2),
+        },
+    ),
+    "z": _loop_schema(
+        "mars.fcu.LoopZ",
+        {
+            "meas_pos_m": _NUMBER,
+            "meas_vel_mps": _NUMBER,
+            "error": _VEC2_OR_NULL,
+            "virtual_acc_mps2": _NUMBER,
+            "thrust_cmd_mps2": _NUMBER,
+            "thrust_mps2": _NUMBER,
+            "u_thrust_mps2": _NUMBER,
+            "saturated": {"type": "boolean"},
+            "rotors_upper_lower": _vector(2),
+            "disturbance_mps2": _NUMBER,
+        },
+    ),
+    "yaw": _loop_schema(
+        "mars.fcu.LoopYaw",
+        {
+            "meas_yaw_rad": _NUMBER,
+            "meas_yaw_rate_rad_s": _NUMBER,
+            "error": _VEC2_OR_NULL,
+            "virtual_acc_rad_s2": _NUMBER,
+            "u_yaw_rad_s2": _NUMBER,
+            "saturated": {"type": "boolean"},
+        },
+    ),
+}
+
+
+def loop_records(
+    t_s: float,
+    time_usec: int,
+    controller: str,
+    nav: VehicleState,
+    out: ControlOutput,
+    commands: ActuatorCommands,
+    trace: FlatTrace | None,
+) -> tuple[Record, Record, Record]:
+    """``/fcu/ctrl/xy``, ``/fcu/ctrl/z``, ``/fcu/ctrl/yaw`` of one control step."""
+    u = out.inputs
+    sat = out.saturated
+    pos, vel = nav.pos_enu_m, nav.vel_enu_mps
+    nan = float("nan")
+    dist = out.disturbance_acc_enu_mps2 or (nan, nan, nan)
+    xy: Record = {
+        "t_s": t_s,
+        "time_usec": time_usec,
+        "controller": controller,
+        "meas_pos_m": [pos[0], pos[1]],
+        "meas_vel_mps": [vel[0], vel[1]],
+        "error_x": None,
+        "error_y": None,
+        "virtual_snap_mps4": None,
+        "known_snap_mps4": None,
+        "u_roll_pitch_rad_s2": [u.u2_rad_s2, u.u3_rad_s2],
+        "saturated_roll_pitch": [sat[1], sat[2]],
+        "cyclic_roll_pitch": [commands.cyclic_roll_frd, commands.cyclic_pitch_frd],
+        "disturbance_mps2": [dist[0], dist[1]],
+    }
+    z: Record = {
+        "t_s": t_s,
+        "time_usec": time_usec,
+        "controller": controller,
+        "meas_pos_m": pos[2],
+        "meas_vel_mps": vel[2],
+        "error": None,
+        "virtual_acc_mps2": None,
+        "thrust_cmd_mps2": None,
+        "thrust_mps2": None,
+        "u_thrust_mps2": u.u1_mps2,
+        "saturated": sat[0],
+        "rotors_upper_lower": [commands.upper_rotor, commands.lower_rotor],
+        "disturbance_mps2": dist[2],
+    }
+    yaw: Record = {
+        "t_s": t_s,
+        "time_usec": time_usec,
+        "controller": controller,
+        "meas_yaw_rad": nav.euler_rad[2],
+        "meas_yaw_rate_rad_s": nav.euler_rate_rad_s[2],
+        "error": None,
+        "virtual_acc_rad_s2": None,
+        "u_yaw_rad_s2": u.u4_rad_s2,
+        "saturated": sat[3],
+    }
+    if trace is not None:
+        xy["error_x"] = list(trace.error_x)
+        xy["error_y"] = list(trace.error_y)
+        xy["virtual_snap_mps4"] = list(trace.virtual_xy_mps4)
+        xy["known_snap_mps4"] = list(trace.known_snap_mps4)
+        z["error"] = list(trace.error_z)
+        z["virtual_acc_mps2"] = trace.virtual_z_mps2
+        z["thrust_cmd_mps2"] = trace.thrust_cmd_mps2
+        z["thrust_mps2"] = trace.thrust_mps2
+        yaw["error"] = list(trace.error_yaw)
+        yaw["virtual_acc_rad_s2"] = trace.virtual_yaw_rad_s2
+    return xy, z, yaw
+
+
+OBSERVER_SCHEMA = object_schema(
+    "mars.fcu.Observer",
+    {**_STAMP, "state": "vec3", "innovation": "number", "disturbance_mps2": "number"},
+)
+
+
+OBSERVER_AXES = ("x", "y", "z", "yaw")  # the keys of observer_records, in order
+
+
+def observer_records(
+    t_s: float, time_usec: int, controller: FlatController, out: ControlOutput
+) -> dict[str, Record]:
+    """``/fcu/feso/<axis>``: estimated state (position, velocity, acceleration of the axis),
+    the innovation and the lumped disturbance estimate at acceleration level."""
+    estimate = out.disturbance_acc_enu_mps2 or (0.0, 0.0, 0.0)
+    records: dict[str, Record] = {}
+    for axis, observer, disturbance in zip(
+        OBSERVER_AXES,
+        (controller.obs_x, controller.obs_y, controller.obs_z, controller.obs_yaw),
+        (estimate[0], estimate[1], estimate[2], controller.obs_yaw.estimate[2]),
+        strict=True,
+    ):
+        state = observer.estimate
+        records[axis] = {
+            "t_s": t_s,
+            "time_usec": time_usec,
+            "state": [state[0], state[1], state[2]],
+            "innovation": observer.innovation,
+            "disturbance_mps2": disturbance,
+        }
+    return records
+
+
+# ---- what really happened -------------------------------------------------------------------
+
+TRUTH_SCHEMA = object_schema(
+    "mars.sim.TruthState",
+    {
+        **_STAMP,
+        "step": "integer",
+        **STATE_FIELDS,
+        "rotor_commands": "vec4",
+        "disturbance_acc_enu_mps2": "vec3",
+    },
+)
+GUST_SCHEMA = object_schema(
+    "mars.sim.Gust",
+    {
+        **_STAMP,
+        "wind_enu_mps": "vec3",
+        "wind_raw_enu_mps": "vec3",
+        "disturbance_acc_enu_mps2": "vec3",
+    },
+)
+
+
+def truth_records(time_usec: int, v: Sequence[float]) -> tuple[Record, Record]:
+    """(``/sim/truth/state``, ``/sim/env/gust``) of a ``SIM_TRUTH`` array's values (laid out
+    as :mod:`sim_bridge.wire.truth_record` declares); ``t_s`` is the simulator's flight clock."""
+    disturbance = list(v[tr.DISTURBANCE_ACC_ENU_MPS2])
+    truth = {
+        "t_s": v[tr.FLIGHT_TIME_S],
+        "time_usec": time_usec,
+        "step": int(v[tr.STEP]),
+        "pos_enu_m": list(v[tr.POS_ENU_M]),
+        "vel_enu_mps": list(v[tr.VEL_ENU_MPS]),
+        "euler_rad": list(v[tr.EULER_RAD]),
+        "euler_rate_rad_s": list(v[tr.EULER_RATE_RAD_S]),
+        "rotor_commands": list(v[tr.ROTOR_COMMANDS]),
+        "disturbance_acc_enu_mps2": disturbance,
+    }
+    gust = {
+        "t_s": v[tr.FLIGHT_TIME_S],
+        "time_usec": time_usec,
+        "wind_enu_mps": list(v[tr.WIND_ENU_MPS]),
+        "wind_raw_enu_mps": list(v[tr.WIND_RAW_ENU_MPS]),
+        "disturbance_acc_enu_mps2": disturbance,
+    }
+    return truth, gust
+
+
+# ---- modes and events -----------------------------------------------------------------------
+
+MODE_SCHEMA = object_schema(
+    "mars.fcu.Mode",
+    {**_STAMP, "armed": "boolean", "mode": "string", "landed_state": "integer"},
+)
+EVENT_SCHEMA = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "mars.fcu.Event",
+    "type": "object",
+    "properties": {
+        "t_s": _NUMBER,
+        "time_usec": {"type": "integer"},
+        "kind": {"type": "string"},
+        "seq": {"type": "integer"},
+        "pos_enu_m": _vector(3),
+        "text": {"type": "string"},
+    },
+    "required": ["t_s", "time_usec", "kind"],
+}
+
+
+def mode_record(t_s: float, time_usec: int, armed: bool, mode: str, landed_state: int) -> Record:
+    return {**_stamp(t_s, time_usec), "armed": armed, "mode": mode, "landed_state": landed_state}
+
+
+def event_record(
+    t_s: float,
+    time_usec: int,
+    kind: str,
+    *,
+    seq: int | None = None,
+    pos_enu_m: Sequence[float] | None = None,
+    text: str | None = None,
+) -> Record:
+    """A mission or failsafe event: ``item_reached`` (seq, pos), ``current`` (seq), ``text``."""
+    record: Record = {**_stamp(t_s, time_usec), "kind": kind}
+    if seq is not None:
+        record["seq"] = seq
+    if pos_enu_m is not None:
+        record["pos_enu_m"] = list(pos_enu_m)
+    if text is not None:
+        record["text"] = text
+    return record

@@ -1,0 +1,189 @@
+"""What ``mars-sitl run`` and ``fly`` start: their shared options and the launch plan.
+
+The options of a SITL run (timing, controller, gusts, seed, ports, log), the log's file name,
+and the two children's command lines built from them (:func:`launch_plan`). The command line
+(``sitl.cli``) and the benchmark (``sitl.bench``) both start SITL through here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+
+from fcu.control.controllers import CONTROLLERS
+from sim_bridge import arg_types
+from sim_bridge.common.speed_factor import parse_speed
+from sim_bridge.wire.ports import VehiclePorts, instance_ports
+
+
+class CliError(Exception):
+    """A user error: printed as one sentence, exit code 2."""
+
+
+def add_sitl_arguments(
+    parser: argparse.ArgumentParser, *, speed_default: float | None, gusts_default: str
+) -> None:
+    """The options ``run`` and ``fly`` share: timing, controller, gusts, seed and ports."""
+    shown = "max" if speed_default is None else f"{speed_default:g}"
+    parser.add_argument(
+        "--speed", type=parse_speed, default=speed_default, help=f"1, k or max (default {shown})"
+    )
+    parser.add_argument(
+        "--rate", type=arg_types.positive_float, default=400.0, help="step rate in Hz"
+    )
+    parser.add_argument(
+        "--instance", type=arg_types.instance, default=0, help="shifts every port by i"
+    )
+    parser.add_argument("--controller", choices=CONTROLLERS, default="feso")
+    parser.add_argument(
+        "--gusts",
+        default=gusts_default,
+        help=f"gust profile: file, bundled name or calm (default {gusts_default})",
+    )
+    parser.add_argument("--seed", type=arg_types.seed, default=0)
+    parser.add_argument(
+        "--gcs-port", type=arg_types.udp_port, default=None, help="GCS link sends here (14550)"
+    )
+    parser.add_argument(
+        "--api-port", type=arg_types.udp_port, default=None, help="API link sends here"
+    )
+    parser.add_argument(
+        "--sysid", type=arg_types.system_id, default=None, help="system id (default 1+instance)"
+    )
+    parser.add_argument(
+        "--sim-port", type=arg_types.udp_port, default=None, help="HIL port (4560+instance)"
+    )
+    parser.add_argument(
+        "--gcs-bind-port", type=arg_types.udp_port, default=None, help="default 18570+instance"
+    )
+    parser.add_argument(
+        "--api-bind-port", type=arg_types.udp_port, default=None, help="default 14580+instance"
+    )
+    parser.add_argument(
+        "--signing-key",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="MAVLink 2 signing key (32 raw bytes or 64 hex digits): the ground links sign "
+        "and accept only signed frames",
+    )
+
+
+def add_log_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--log-dir", type=Path, default=Path("runs"), help="MCAP logs go here (default runs/)"
+    )
+    parser.add_argument("--no-log", action="store_true", help="write no log (for benchmarks)")
+
+
+def new_log_path(log_dir: Path, kind: str, controller: str, seed: int) -> Path:
+    """A fresh file name in ``log_dir``: wall-clock start, what flew, the seed, and the id of
+    the process that starts the run, so that runs started in the same second (two vehicles,
+    parallel tests, campaign workers) never share a name. The writer creates the file
+    exclusively, so even a name taken in between is never written over."""
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = f"{kind}-{stamp}-{controller}-seed{seed}-p{os.getpid()}"
+    for n in range(1, 1000):  # bounded: a thousand runs in one second is not a real case
+        path = log_dir / (base + ("" if n == 1 else f"-{n}") + ".mcap")
+        if not path.exists():
+            return path
+    raise CliError(f"too many logs named {base} in {log_dir}")
+
+
+@dataclass(frozen=True, slots=True)
+class LaunchPlan:
+    """The two child command lines of ``mars-sitl run`` and the banner it prints."""
+
+    ports: VehiclePorts
+    sysid: int
+    log_path: Path | None
+    sim_args: tuple[str, ...]
+    fcu_args: tuple[str, ...]
+    banner: str
+
+
+def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> LaunchPlan:
+    """Ports from ``--instance`` unless given one by one; the children get them explicitly.
+
+    ``sim_gusts`` starts the simulator with another profile than ``--gusts`` (``fly`` starts it
+    calm and uploads ``--gusts`` over MAVLink FTP); the log still names ``--gusts``.
+    """
+    i = args.instance
+    defaults = instance_ports(i)
+    ports = VehiclePorts(
+        sim=args.sim_port if args.sim_port is not None else defaults.sim,
+        gcs_bind=args.gcs_bind_port if args.gcs_bind_port is not None else defaults.gcs_bind,
+        gcs_remote=args.gcs_port if args.gcs_port is not None else defaults.gcs_remote,
+        api_bind=args.api_bind_port if args.api_bind_port is not None else defaults.api_bind,
+        api_remote=args.api_port if args.api_port is not None else defaults.api_remote,
+    )
+    sysid = args.sysid if args.sysid is not None else 1 + i
+    speed = "max" if args.speed is None else f"{args.speed:g}"
+    sim_args = [
+        f"--sysid={sysid}",
+        f"--speed={speed}",
+        f"--rate={args.rate:g}",
+        f"--gusts={args.gusts if sim_gusts is None else sim_gusts}",
+        f"--seed={args.seed}",
+        f"--port={ports.sim}",
+    ]
+    if args.truth_csv is not None:
+        sim_args.append(f"--truth-csv={args.truth_csv}")
+    if args.duration is not None:
+        sim_args.append(f"--max-steps={round(args.duration * args.rate)}")
+    log_path = None
+    if not args.no_log:
+        log_path = new_log_path(args.log_dir, "sitl", args.controller, args.seed)
+        sim_args.append("--send-truth")
+    fcu_args = [
+        f"--sysid={sysid}",
+        f"--rate={args.rate:g}",
+        f"--controller={args.controller}",
+        f"--sim-port={ports.sim}",
+        f"--gcs-bind-port={ports.gcs_bind}",
+        f"--gcs-port={ports.gcs_remote}",
+        f"--api-bind-port={ports.api_bind}",
+        f"--api-port={ports.api_remote}",
+    ]
+    if getattr(args, "signing_key", None) is not None:
+        # the path, not the key: command lines are visible to every user in ps
+        fcu_args.append(f"--signing-key={args.signing_key.resolve()}")
+    if log_path is not None:
+        fcu_args += [
+            f"--log={log_path}",
+            f"--seed={args.seed}",
+            f"--gusts={args.gusts}",
+            f"--speed={speed}",
+        ]
+    banner = (
+        f"mars-sitl: vehicle {sysid} (instance {i}), {args.controller}, speed {speed},"
+        f" {args.rate:g} Hz\n"
+        f"  GCS link  udp 127.0.0.1:{ports.gcs_bind} -> 127.0.0.1:{ports.gcs_remote}\n"
+        f"  API link  udp 127.0.0.1:{ports.api_bind} -> 127.0.0.1:{ports.api_remote}\n"
+        f"  simulator udp 127.0.0.1:{ports.sim} (HIL lockstep)\n"
+        + (
+            "  signing   on: the GCS and API links sign and require MAVLink 2 signatures\n"
+            if getattr(args, "signing_key", None) is not None
+            else ""
+        )
+        + f"  log       {log_path if log_path is not None else 'off (--no-log)'}"
+    )
+    return LaunchPlan(ports, sysid, log_path, tuple(sim_args), tuple(fcu_args), banner)
+
+
+def add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``mars-sitl run``."""
+    add_sitl_arguments(parser, speed_default=1.0, gusts_default="calm")
+    parser.add_argument(
+        "--duration",
+        type=arg_types.positive_float,
+        default=None,
+        help="simulated seconds, then stop",
+    )
+    parser.add_argument(
+        "--truth-csv", type=Path, default=None, help="simulator writes the ground truth here"
+    )
+    add_log_arguments(parser)

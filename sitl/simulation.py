@@ -1,0 +1,250 @@
+"""The in-process runner: plant, gusts, navigation and controller stepped in one loop.
+
+No MAVLink and no sockets: the same pure cores the SITL processes run, wired directly, for
+fast tuning runs and sweeps. Simulated time is the only clock the flight code sees; the wall
+clock is read here, at the edge, only to report speed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from fcu.control.control_types import Controller, ControlOutput
+from fcu.control.controllers import make_controller
+from fcu.control.flat_gains import FlatGains, noisy_navigation_gains
+from fcu.control.loop import LoopOutput
+from fcu.control.mixer import mix
+from fcu.guidance.reference import FlatReference, Trajectory
+from fcu.telemetry.flight_log import FlightLog
+from logs.tracking_metrics import TrackingAccumulator
+from sim_bridge.common.state import VehicleState
+from sim_bridge.environment.gust_profile import GustProfile
+from sim_bridge.environment.gusts import GustModel, WindSample
+from sim_bridge.plant.actuators import ActuatorCommands, clamp_commands
+from sim_bridge.plant.dynamics import CoaxialPlant, trimmed_hover
+from sim_bridge.plant.vehicle import VehicleParams
+from sim_bridge.sensors.navigation import ROBUST_BANDWIDTH_RAD_S, NavigationError
+from sim_bridge.sim_core import USEC_PER_S
+from sim_bridge.wire.truth_record import TruthSample
+
+# The robustness case of CONTROL.md §9.
+ROBUST_ACTUATOR_LAG_S = 0.020
+ROBUST_ROTATIONAL_DAMPING_SCALE = 1.5
+
+
+@dataclass(frozen=True, slots=True)
+class SimulationConfig:
+    controller: str
+    trajectory: Trajectory
+    gust_profile: GustProfile
+    gust_profile_name: str
+    duration_s: float = 60.0
+    rate_hz: float = 400.0
+    seed: int = 0
+    robust: bool = False
+    # model errors of a Monte Carlo draw (``mars-sitl sweep``); the defaults are the nominal
+    # plant and ideal navigation, and leave the flight unchanged bit for bit
+    mass_scale: float = 1.0  # true mass / nominal mass (the controller keeps the nominal)
+    damping_scale: float = 1.0  # true / nominal roll, pitch and yaw rate damping
+    nav_sigma_m: float = 0.0  # smooth navigation error per axis (not with ``robust``)
+
+    def __post_init__(self) -> None:
+        if self.robust and self.nav_sigma_m != 0.0:
+            raise ValueError("nav_sigma_m cannot be combined with the robust case's own error")
+        for name in ("mass_scale", "damping_scale", "nav_sigma_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value}")
+        if self.mass_scale == 0.0:
+            raise ValueError("mass_scale must be > 0")
+
+
+@dataclass(frozen=True, slots=True)
+class SimulationReport:
+    """The figures of one flight; ``to_json`` gives the report file's keys."""
+
+    controller: str
+    rmse_m: float
+    rmse_xy_m: float
+    rmse_z_m: float
+    max_error_m: float
+    disturbance_estimate_rel_rmse: float | None
+    disturbance_estimate_rel_rmse_z: float | None
+    sim_time_s: float
+    wall_time_s: float
+    real_time_factor: float
+    controller_us_per_step: float
+    seed: int
+    gust_profile: str
+    robust: bool
+    rate_hz: float
+    steps: int
+    diverged: bool
+    saturated_steps: int
+    actuator_activity_rad_s2: float
+
+    def to_json(self) -> dict[str, object]:
+        """The report as JSON-ready values; a non-finite figure (a diverged flight) is null."""
+        return {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in dataclasses.asdict(self).items()
+        }
+
+
+def robust_plant(vehicle: VehicleParams) -> VehicleParams:
+    """The plant of the robustness case: 20 ms lag on u2..u4 and +50 % rotational damping."""
+    s = ROBUST_ROTATIONAL_DAMPING_SCALE
+    return dataclasses.replace(
+        vehicle,
+        actuator_lag_s=ROBUST_ACTUATOR_LAG_S,
+        damping_roll_per_s=vehicle.damping_roll_per_s * s,
+        damping_pitch_per_s=vehicle.damping_pitch_per_s * s,
+        damping_yaw_per_s=vehicle.damping_yaw_per_s * s,
+    )
+
+
+def model_error_plant(
+    vehicle: VehicleParams, mass_scale: float, damping_scale: float
+) -> VehicleParams:
+    """``vehicle`` with its mass and rotational damping scaled; unchanged at scales of 1."""
+    if mass_scale == 1.0 and damping_scale == 1.0:
+        return vehicle
+    s = damping_scale
+    return dataclasses.replace(
+        vehicle,
+        mass_kg=vehicle.mass_kg * mass_scale,
+        damping_roll_per_s=vehicle.damping_roll_per_s * s,
+        damping_pitch_per_s=vehicle.damping_pitch_per_s * s,
+        damping_yaw_per_s=vehicle.damping_yaw_per_s * s,
+    )
+
+
+def _navigation(config: SimulationConfig, dt: float, rng: np.random.Generator) -> NavigationError:
+    if config.robust:
+        return NavigationError.robust_case(dt, rng)
+    if config.nav_sigma_m > 0.0:
+        return NavigationError(config.nav_sigma_m, ROBUST_BANDWIDTH_RAD_S, 0.0, dt, rng)
+    return NavigationError.ideal()
+
+
+def _record_step(
+    flight_log: FlightLog,
+    k: int,
+    t: float,
+    dt: float,
+    plant: CoaxialPlant,
+    truth: VehicleState,
+    wind: WindSample,
+    nav: VehicleState,
+    ref: FlatReference,
+    out: ControlOutput,
+    commands: ActuatorCommands,
+    controller: Controller,
+) -> None:
+    time_usec = round(k * dt * USEC_PER_S)
+    flight_log.truth(
+        time_usec,
+        TruthSample(
+            step=k,
+            flight_time_s=t,
+            state=truth,
+            rotor_commands=clamp_commands(plant.last_commands),
+            wind_enu_mps=wind.vel_enu_mps,
+            wind_raw_enu_mps=wind.raw_vel_enu_mps,
+            disturbance_acc_enu_mps2=plant.translational_disturbance_mps2(wind.vel_enu_mps),
+        ),
+    )
+    loop_output = LoopOutput(commands, out, any(out.saturated))
+    flight_log.step(t, time_usec, nav, ref, loop_output, controller.name, controller)
+
+
+def simulate(
+    config: SimulationConfig,
+    flight_log: FlightLog | None = None,
+    on_step: Callable[[VehicleState, ActuatorCommands], None] | None = None,
+) -> SimulationReport:
+    """Fly ``config.trajectory`` for ``config.duration_s`` and report the tracking figures.
+
+    With ``flight_log`` every step's reference, controller internals, truth and gust are
+    recorded (the topics of the SITL's log, without the MAVLink ones). ``on_step(truth,
+    commands)`` sees every step's true state and the commands applied over it.
+    """
+    dt = 1.0 / config.rate_hz
+    steps = round(config.duration_s * config.rate_hz)
+    nominal = VehicleParams()
+    plant_params = robust_plant(nominal) if config.robust else nominal
+    plant_params = model_error_plant(plant_params, config.mass_scale, config.damping_scale)
+    gains = noisy_navigation_gains(FlatGains()) if config.robust else FlatGains()
+    rng_gusts, rng_nav = np.random.default_rng(config.seed).spawn(2)
+    controller = make_controller(config.controller, nominal, dt, gains)
+    if flight_log is not None and hasattr(controller, "tracing"):
+        controller.tracing = True
+    ref0 = config.trajectory.reference_at(0.0)
+    gusts = GustModel(config.gust_profile, dt, rng_gusts)
+    # the flight starts in trimmed hover at p_r(0) in the wind of t = 0 (CONTROL.md §9)
+    wind0 = gusts.wind_at(0.0, ref0.pos_enu_m).vel_enu_mps
+    plant = CoaxialPlant(
+        plant_params, trimmed_hover(plant_params, ref0.pos_enu_m, ref0.yaw_rad, wind0)
+    )
+    navigation = _navigation(config, dt, rng_nav)
+
+    tracking = TrackingAccumulator()
+    ctrl_s = 0.0
+    wall0 = time.perf_counter()
+    truth = plant.state
+    for k in range(steps):
+        t = k * dt
+        wind = gusts.wind_at(t, truth.pos_enu_m)
+        nav = navigation.measure(t, truth)
+        ref = config.trajectory.reference_at(t)
+        c0 = time.perf_counter()
+        out = controller.update(t, nav, ref)
+        ctrl_s += time.perf_counter() - c0
+        commands = mix(out.inputs, nav.euler_rad, nav.euler_rate_rad_s, nominal).commands
+
+        if not tracking.add_error(truth.pos_enu_m, ref.pos_enu_m):
+            break
+        if out.disturbance_acc_enu_mps2 is not None:
+            tracking.add_disturbance(
+                out.disturbance_acc_enu_mps2,
+                plant.translational_disturbance_mps2(wind.vel_enu_mps),
+            )
+        tracking.add_controls(any(out.saturated), out.inputs.u2_rad_s2, out.inputs.u3_rad_s2)
+        if flight_log is not None:
+            _record_step(
+                flight_log, k, t, dt, plant, truth, wind, nav, ref, out, commands, controller
+            )
+        if on_step is not None:
+            on_step(truth, commands)
+        truth = plant.step(commands, wind.vel_enu_mps, dt)
+    wall = time.perf_counter() - wall0
+
+    figures = tracking.figures()
+    done = figures.steps
+    return SimulationReport(
+        controller=config.controller,
+        rmse_m=figures.rmse_m,
+        rmse_xy_m=figures.rmse_xy_m,
+        rmse_z_m=figures.rmse_z_m,
+        max_error_m=figures.max_error_m,
+        disturbance_estimate_rel_rmse=figures.disturbance_estimate_rel_rmse,
+        disturbance_estimate_rel_rmse_z=figures.disturbance_estimate_rel_rmse_z,
+        sim_time_s=done * dt,
+        wall_time_s=wall,
+        real_time_factor=done * dt / wall if wall > 0 else math.inf,
+        controller_us_per_step=1e6 * ctrl_s / max(done, 1),
+        seed=config.seed,
+        gust_profile=config.gust_profile_name,
+        robust=config.robust,
+        rate_hz=config.rate_hz,
+        steps=done,
+        diverged=figures.diverged,
+        saturated_steps=figures.saturated_steps,
+        actuator_activity_rad_s2=figures.actuator_activity_rad_s2,
+    )
