@@ -228,6 +228,8 @@ class FlightLog:
                 schema=fox.FRAME_TRANSFORM_SCHEMA,
             )
         translation, rotation = pose
+        if not fox.finite_pose(translation, rotation):
+            return  # no JSON form (logs/foxglove_schemas.py); the 3D panel keeps the last pose
         self.recorder.json(
             topics.TOPIC_TF,
             fox.frame_transform(log_time, fox.FRAME_MAP_NED, child, translation, rotation),
@@ -318,15 +320,17 @@ class FlightLog:
         self._next_clock_s = now_wall_s + CLOCK_PERIOD_S
         wall = now_wall_s - self._wall0_s
         sim = self.time_usec * 1e-6
+        record: dict[str, Any] = {
+            "time_usec": self.time_usec,
+            "sim_time_s": sim,
+            "wall_time_s": wall,
+            "stalls": stalls,
+        }
+        if wall > 0:
+            record["real_time_factor"] = sim / wall  # left out before the wall clock moved
         self.recorder.json(
             topics.TOPIC_CLOCK,
-            {
-                "time_usec": self.time_usec,
-                "sim_time_s": sim,
-                "wall_time_s": wall,
-                "real_time_factor": sim / wall if wall > 0 else None,
-                "stalls": stalls,
-            },
+            record,
             self._log_time(),
             schema_name="mars.sim.Clock",
             schema=CLOCK_SCHEMA,

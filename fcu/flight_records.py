@@ -7,6 +7,11 @@ happened (``/sim/truth/state``, ``/sim/env/gust``). Both the SITL's FCU and the 
 runner log through these, so the two logs read the same. Every record carries ``t_s``, the
 flight clock (simulated seconds since arming, or since the start of an in-process run), and
 ``time_usec``, the simulator's clock.
+
+The schemas keep to what Foxglove reads (one type per field, no null): a number that is not
+finite, and with it a number array holding one, is left out of its message when it is encoded
+(:mod:`logs.json_values`), so number fields are optional and say so; a value a record does not
+have (the errors of a controller without them) is left out of the record itself.
 """
 
 from __future__ import annotations
@@ -17,17 +22,24 @@ from typing import Any
 from fcu.control_types import ControlOutput
 from fcu.flat_controller import FlatController, FlatTrace
 from fcu.reference import FlatReference
+from logs.json_values import LEFT_OUT, LEFT_OUT_ARRAY
 from sim_bridge import truth_record as tr
 from sim_bridge.actuators import ActuatorCommands
 from sim_bridge.state import VehicleState
 
 Record = dict[str, Any]
 
-_NUMBER = {"type": ["number", "null"]}  # NaN is written as null
+_NUMBER = {"type": "number", "description": LEFT_OUT}
 
 
-def _vector(n: int) -> dict[str, Any]:
-    return {"type": "array", "items": _NUMBER, "minItems": n, "maxItems": n}
+def _vector(n: int, description: str = LEFT_OUT_ARRAY) -> dict[str, Any]:
+    return {
+        "type": "array",
+        "items": {"type": "number"},
+        "minItems": n,
+        "maxItems": n,
+        "description": description,
+    }
 
 
 _KINDS: dict[str, dict[str, Any]] = {
@@ -41,14 +53,18 @@ _KINDS: dict[str, dict[str, Any]] = {
 }
 
 
+_OPTIONAL_KINDS = frozenset({"number", "vec2", "vec3", "vec4"})  # left out when not finite
+
+
 def object_schema(title: str, fields: Mapping[str, str]) -> dict[str, Any]:
-    """A JSON Schema (2020-12) for a record whose fields have the given kinds."""
+    """A JSON Schema (2020-12) for a record whose fields have the given kinds; every field is
+    required except the numbers, which are left out when not finite."""
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": title,
         "type": "object",
         "properties": {name: _KINDS[kind] for name, kind in fields.items()},
-        "required": list(fields),
+        "required": [name for name, kind in fields.items() if kind not in _OPTIONAL_KINDS],
         "additionalProperties": False,
     }
 
@@ -104,16 +120,20 @@ STATE_FIELDS = {
 # Each loop record holds the loop's measurement (the navigation solution the controller flew
 # on), its outputs after saturation with the flags, and the commands they became; the flat
 # controllers add their errors w1..w4 (reference minus the observer's estimate) and virtual
-# controls, which other controllers do not have (null).
+# controls, which other controllers do not have: those fields are left out of their records, as
+# is the disturbance estimate of a controller that estimates none.
 
-_VEC2_OR_NULL = {"type": ["array", "null"], "items": _NUMBER, "minItems": 2, "maxItems": 2}
-_VEC4_OR_NULL = {"type": ["array", "null"], "items": _NUMBER, "minItems": 4, "maxItems": 4}
+_FLAT_ONLY = "left out when the controller has none (only the flat controllers do) or not finite"
+_FLAT_VEC2 = _vector(2, _FLAT_ONLY)
+_FLAT_VEC4 = _vector(4, _FLAT_ONLY)
+_FLAT_NUMBER = {"type": "number", "description": _FLAT_ONLY}
+_ESTIMATE = "left out when the controller estimates no disturbance or it is not finite"
 
 
-def _loop_schema(title: str, fields: Mapping[str, Any]) -> dict[str, Any]:
+def _loop_schema(title: str, fields: Mapping[str, Any], required: Sequence[str]) -> dict[str, Any]:
     schema = object_schema(title, {**_STAMP, "controller": "string"})
     schema["properties"].update(fields)
-    schema["required"] = list(schema["properties"])
+    schema["required"] += required
     return schema
 
 
@@ -123,41 +143,44 @@ LOOP_SCHEMAS = {
         {
             "meas_pos_m": _vector(2),
             "meas_vel_mps": _vector(2),
-            "error_x": _VEC4_OR_NULL,
-            "error_y": _VEC4_OR_NULL,
-            "virtual_snap_mps4": _VEC2_OR_NULL,
-            "known_snap_mps4": _VEC2_OR_NULL,
+            "error_x": _FLAT_VEC4,
+            "error_y": _FLAT_VEC4,
+            "virtual_snap_mps4": _FLAT_VEC2,
+            "known_snap_mps4": _FLAT_VEC2,
             "u_roll_pitch_rad_s2": _vector(2),
             "saturated_roll_pitch": {"type": "array", "items": {"type": "boolean"}},
             "cyclic_roll_pitch": _vector(2),
-            "disturbance_mps2": _vector(2),
+            "disturbance_mps2": _vector(2, _ESTIMATE),
         },
+        ["saturated_roll_pitch"],
     ),
     "z": _loop_schema(
         "mars.fcu.LoopZ",
         {
             "meas_pos_m": _NUMBER,
             "meas_vel_mps": _NUMBER,
-            "error": _VEC2_OR_NULL,
-            "virtual_acc_mps2": _NUMBER,
-            "thrust_cmd_mps2": _NUMBER,
-            "thrust_mps2": _NUMBER,
+            "error": _FLAT_VEC2,
+            "virtual_acc_mps2": _FLAT_NUMBER,
+            "thrust_cmd_mps2": _FLAT_NUMBER,
+            "thrust_mps2": _FLAT_NUMBER,
             "u_thrust_mps2": _NUMBER,
             "saturated": {"type": "boolean"},
             "rotors_upper_lower": _vector(2),
-            "disturbance_mps2": _NUMBER,
+            "disturbance_mps2": {"type": "number", "description": _ESTIMATE},
         },
+        ["saturated"],
     ),
     "yaw": _loop_schema(
         "mars.fcu.LoopYaw",
         {
             "meas_yaw_rad": _NUMBER,
             "meas_yaw_rate_rad_s": _NUMBER,
-            "error": _VEC2_OR_NULL,
-            "virtual_acc_rad_s2": _NUMBER,
+            "error": _FLAT_VEC2,
+            "virtual_acc_rad_s2": _FLAT_NUMBER,
             "u_yaw_rad_s2": _NUMBER,
             "saturated": {"type": "boolean"},
         },
+        ["saturated"],
     ),
 }
 
@@ -175,22 +198,15 @@ def loop_records(
     u = out.inputs
     sat = out.saturated
     pos, vel = nav.pos_enu_m, nav.vel_enu_mps
-    nan = float("nan")
-    dist = out.disturbance_acc_enu_mps2 or (nan, nan, nan)
     xy: Record = {
         "t_s": t_s,
         "time_usec": time_usec,
         "controller": controller,
         "meas_pos_m": [pos[0], pos[1]],
         "meas_vel_mps": [vel[0], vel[1]],
-        "error_x": None,
-        "error_y": None,
-        "virtual_snap_mps4": None,
-        "known_snap_mps4": None,
         "u_roll_pitch_rad_s2": [u.u2_rad_s2, u.u3_rad_s2],
         "saturated_roll_pitch": [sat[1], sat[2]],
         "cyclic_roll_pitch": [commands.cyclic_roll_frd, commands.cyclic_pitch_frd],
-        "disturbance_mps2": [dist[0], dist[1]],
     }
     z: Record = {
         "t_s": t_s,
@@ -198,14 +214,9 @@ def loop_records(
         "controller": controller,
         "meas_pos_m": pos[2],
         "meas_vel_mps": vel[2],
-        "error": None,
-        "virtual_acc_mps2": None,
-        "thrust_cmd_mps2": None,
-        "thrust_mps2": None,
         "u_thrust_mps2": u.u1_mps2,
         "saturated": sat[0],
         "rotors_upper_lower": [commands.upper_rotor, commands.lower_rotor],
-        "disturbance_mps2": dist[2],
     }
     yaw: Record = {
         "t_s": t_s,
@@ -213,11 +224,13 @@ def loop_records(
         "controller": controller,
         "meas_yaw_rad": nav.euler_rad[2],
         "meas_yaw_rate_rad_s": nav.euler_rate_rad_s[2],
-        "error": None,
-        "virtual_acc_rad_s2": None,
         "u_yaw_rad_s2": u.u4_rad_s2,
         "saturated": sat[3],
     }
+    dist = out.disturbance_acc_enu_mps2
+    if dist is not None:
+        xy["disturbance_mps2"] = [dist[0], dist[1]]
+        z["disturbance_mps2"] = dist[2]
     if trace is not None:
         xy["error_x"] = list(trace.error_x)
         xy["error_y"] = list(trace.error_y)
@@ -327,11 +340,11 @@ EVENT_SCHEMA = {
         "t_s": _NUMBER,
         "time_usec": {"type": "integer"},
         "kind": {"type": "string"},
-        "seq": {"type": "integer"},
-        "pos_enu_m": _vector(3),
-        "text": {"type": "string"},
+        "seq": {"type": "integer", "description": "item_reached and current only"},
+        "pos_enu_m": _vector(3, f"item_reached only; {LEFT_OUT_ARRAY}"),
+        "text": {"type": "string", "description": "text only"},
     },
-    "required": ["t_s", "time_usec", "kind"],
+    "required": ["time_usec", "kind"],
 }
 
 

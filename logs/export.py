@@ -90,7 +90,8 @@ def export_csv(
     log: LogFile, directory: Path, topics: Sequence[str] | None = None
 ) -> list[TopicExport]:
     """One CSV per topic in ``directory``: log time, sim seconds, then the flattened fields
-    (arrays as ``name[i]``). Raw channels, if asked for, give the frame as hex.
+    (arrays as ``name[i]``); a field left out of a message (a NaN) is an empty cell. Raw
+    channels, if asked for, give the frame as hex.
 
     Each topic is read twice, once for its column set (fields may appear late) and once to
     write, which keeps memory flat on long flights.

@@ -10,8 +10,10 @@ disturbance actually applied), ``/fcu/ctrl/ref`` (``pos_enu_m``, the FCU's own r
 ``/fcu/ctrl/xy`` (``u_roll_pitch_rad_s2``, ``saturated_roll_pitch``, ``disturbance_mps2``),
 ``/fcu/ctrl/z`` (``saturated``, ``disturbance_mps2``) and ``/fcu/ctrl/yaw`` (``saturated``).
 The disturbance estimate is read from the loop records, not from ``/fcu/feso/<axis>``: they
-hold the controller's output as it is (null when it estimates none) for every controller,
+hold the controller's output as it is (left out when it estimates none) for every controller,
 while the FESO records exist only for the flat controllers and write a missing estimate as 0.
+A number left out of a record (not finite, :mod:`logs.json_values`) reads as NaN, as does the
+``null`` of logs written before that rule.
 
 Which instants count, and how truth and reference are joined:
 
@@ -132,8 +134,10 @@ def _instants(log: LogFile) -> Iterator[tuple[int, dict[str, Record]]]:
 
 
 def _numbers(record: Record, topic: str, key: str, n: int, log_time: int) -> list[float]:
-    """``record[key]`` as ``n`` floats (null, the log's NaN, becomes NaN)."""
+    """``record[key]`` as ``n`` floats; left out (the log's NaN) or null, NaN."""
     value = record.get(key)
+    if value is None:
+        return [math.nan] * n
     if isinstance(value, list) and len(value) == n:
         try:
             return [math.nan if v is None else float(v) for v in value]
@@ -195,7 +199,7 @@ def flight_figures(log: LogFile | str | os.PathLike[str]) -> FlightFigures:
         dist_xy = _numbers(xy, TOPIC_XY, "disturbance_mps2", 2, log_time)
         dist_z = _number(z, TOPIC_Z, "disturbance_mps2", log_time)
         estimate = (dist_xy[0], dist_xy[1], dist_z)
-        if not any(map(math.isnan, estimate)):  # null: the controller estimates none
+        if not any(map(math.isnan, estimate)):  # left out: the controller estimates none
             true = _numbers(truth, TOPIC_TRUTH, "disturbance_acc_enu_mps2", 3, log_time)
             tracking.add_disturbance(estimate, true)
         saturated = (

@@ -5,6 +5,10 @@ Foxglove recognises a schema only by its exact name (``foxglove.FrameTransform``
 below are written from the documented fields of those types (Foxglove SDK schema reference),
 limited to the fields this project fills. Time fields are ``{"sec": int, "nsec": int}`` on the
 log_time base (the 3D panel looks transforms up by the in-message timestamp, mcap.md §2.1).
+
+Every field is required, as in Foxglove's own schemas, so the writer publishes a transform or
+pose only when all of its numbers are finite (a non-finite number has no JSON form and is left
+out, :mod:`logs.json_values`).
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ __all__ = [
     "SCHEMA_FRAME_TRANSFORM",
     "SCHEMA_LOG",
     "SCHEMA_POSE_IN_FRAME",
+    "finite_pose",
     "foxglove_time",
     "frame_transform",
     "log_entry",
@@ -232,6 +237,11 @@ def frame_transform(
             "w": float(rotation_xyzw[3]),
         },
     }
+
+
+def finite_pose(translation: Sequence[float], rotation_xyzw: Sequence[float]) -> bool:
+    """True when every number of a pose is finite, so its transform or pose can be written."""
+    return all(map(math.isfinite, translation)) and all(map(math.isfinite, rotation_xyzw))
 
 
 def static_map_enu_to_map_ned(timestamp_ns: int) -> dict[str, Any]:

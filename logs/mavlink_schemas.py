@@ -9,11 +9,15 @@ hand, so a new dialect or a new pymavlink release brings its schemas along.
 JSON mapping, per MAVLink type:
 
 - integer types: ``integer`` with the type's range;
-- ``float``/``double``: ``["number", "null"]``, because orjson writes NaN and infinities as
-  ``null`` (MAVLink uses NaN for "unset" in many fields);
+- ``float``/``double``: ``number``, and optional: MAVLink uses NaN for "unset" in many fields,
+  and a non-finite number is left out of the logged message (:mod:`logs.json_values`; Foxglove
+  reads no nullable type), as is a float array with a non-finite element;
 - ``char[n]``: ``string`` (at most n characters once NUL padding is removed);
 - other arrays ``T[n]``: ``array`` of exactly n items of the element type's schema;
 - plus ``mavpackettype``, the message name, as ``to_dict()`` writes it.
+
+Every other field is required. Each field's description gives its MAVLink type, unit, enum and
+display, and for the float fields when it is left out.
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ from functools import cache
 from typing import Any
 
 import orjson
+
+from logs.json_values import LEFT_OUT, LEFT_OUT_ARRAY
 
 __all__ = [
     "JSON_SCHEMA_DIALECT",
@@ -49,7 +55,7 @@ _FLOAT_TYPES = frozenset({"float", "double"})
 
 def _element_schema(mavlink_type: str) -> dict[str, Any]:
     if mavlink_type in _FLOAT_TYPES:
-        return {"type": ["number", "null"]}
+        return {"type": "number"}
     if mavlink_type in _INTEGER_RANGES:
         low, high = _INTEGER_RANGES[mavlink_type]
         return {"type": "integer", "minimum": low, "maximum": high}
@@ -67,6 +73,8 @@ def _description(message_class: type, name: str, mavlink_type: str, length: int)
     display = message_class.fielddisplays_by_name.get(name)
     if display:
         parts.append(display)
+    if mavlink_type in _FLOAT_TYPES:
+        parts.append(LEFT_OUT_ARRAY if length else LEFT_OUT)
     return ", ".join(parts)
 
 
@@ -97,6 +105,7 @@ def schema_for(message_class: type) -> dict[str, Any]:
     properties: dict[str, Any] = {
         "mavpackettype": {"type": "string", "const": message_class.msgname},
     }
+    required = ["mavpackettype"]
     for name, mtype, length in _field_layout(message_class):
         if mtype == "char":
             field: dict[str, Any] = {"type": "string", "maxLength": max(length, 1)}
@@ -111,12 +120,14 @@ def schema_for(message_class: type) -> dict[str, Any]:
             field = _element_schema(mtype)
         field["description"] = _description(message_class, name, mtype, length)
         properties[name] = field
+        if mtype not in _FLOAT_TYPES:
+            required.append(name)
     schema: dict[str, Any] = {
         "$schema": JSON_SCHEMA_DIALECT,
         "title": schema_name_for(message_class),
         "type": "object",
         "properties": properties,
-        "required": list(properties),
+        "required": required,
     }
     doc = " ".join((message_class.__doc__ or "").split())
     if doc:
@@ -156,8 +167,9 @@ def message_to_json(msg: Any) -> dict[str, Any]:
     """The object logged for a decoded MAVLink message: ``msg.to_dict()`` normalised.
 
     char fields become ``str`` (cut at the first NUL), byte strings in numeric array fields become
-    lists of ints, tuples become lists. Floats stay as they are, NaN included: orjson writes NaN as
-    ``null``, which the schema allows.
+    lists of ints, tuples become lists. Floats stay as they are, NaN included: the recorder's
+    encoder (:func:`logs.json_values.encode_json`) leaves the non-finite ones out, as the schema
+    says.
     """
     names, chars, arrays = _conversions(type(msg))
     obj: dict[str, Any] = {"mavpackettype": msg.get_type()}

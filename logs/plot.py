@@ -39,6 +39,7 @@ class _Series:
     rows: list[Sequence[float]] = field(default_factory=list)
 
     def add(self, t_s: float, value: Any, width: int) -> None:
+        """One sample; a value left out of its message (not finite) adds none."""
         if isinstance(value, list) and len(value) == width:
             self.rows.append([np.nan if v is None else float(v) for v in value])
             self.t_s.append(t_s)

@@ -2,8 +2,9 @@
 
 One :class:`Recorder` per process and file (LOGGING.md). It keeps the per-message path short:
 channel ids and sequence counters live in dicts keyed by topic (or by sender and message class),
-schemas are serialised once, payloads are encoded with orjson (NaN and infinities become
-``null``, which Foxglove parses; the standard library's ``json`` would write ``NaN``).
+schemas are serialised once, payloads are encoded with orjson, and a number JSON cannot hold
+(NaN, an infinity) is left out of its message (:mod:`logs.json_values`: the one rule of every
+JSON channel, which keeps each message valid against a schema Foxglove can read).
 
 Crash behaviour (mcap.md §1.5): a SIGKILL loses the chunk still being built in memory, so
 :meth:`Recorder.maybe_flush` closes the chunk at least every ``flush_wall_s`` of wall time and
@@ -19,7 +20,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping, Sequence
-from functools import partial
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -27,6 +27,7 @@ import orjson
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
 from logs.fast_writer import FastWriter
+from logs.json_values import encode_json, json_default
 from logs.mavlink_schemas import message_to_json, schema_bytes_for, schema_name_for
 from logs.raw_frame import RAW_FRAME_DESCRIPTOR, encode_raw_frame
 from logs.topics import (
@@ -116,16 +117,6 @@ class LogChannel:
     def __init__(self, channel_id: int) -> None:
         self.id = channel_id
         self.sequence = 0
-
-
-def _json_default(value: Any) -> Any:
-    """orjson fallback for values it does not serialise itself (numpy scalars and arrays,
-    read-only mappings); anything else is a TypeError naming the type."""
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    if isinstance(value, Mapping):
-        return dict(value)
-    raise TypeError(f"cannot log a value of type {type(value).__name__} as JSON")
 
 
 def _string_map(what: str, values: Mapping[str, str]) -> dict[str, str]:
@@ -284,7 +275,7 @@ class Recorder:
         channel = self._mavlink_channels.get(key)
         if channel is None:
             channel = self._open_mavlink(key)
-        self.write(channel, log_time, orjson.dumps(message_to_json(msg)), publish_time)
+        self.write(channel, log_time, encode_json(message_to_json(msg)), publish_time)
 
     def json(
         self,
@@ -308,10 +299,8 @@ class Recorder:
             publish_time=publish_time,
         )
 
-    # ``obj`` as the JSON bytes :meth:`json` logs (a partial: no Python frame per message)
-    encode_json: Callable[[Mapping[str, Any]], bytes] = staticmethod(
-        partial(orjson.dumps, default=_json_default)
-    )
+    # ``obj`` as the JSON bytes :meth:`json` logs, non-finite numbers left out
+    encode_json: Callable[[Mapping[str, Any]], bytes] = staticmethod(encode_json)
 
     def json_bytes(
         self,
@@ -392,7 +381,7 @@ class Recorder:
 
     def _open_json(self, topic: str, schema_name: str, schema: Mapping[str, Any]) -> LogChannel:
         self._check_free(topic)
-        data = orjson.dumps(schema, default=_json_default)
+        data = orjson.dumps(schema, default=json_default)
         known = self._json_schema_ids.get(schema_name)
         if known is None:
             schema_id = self._live_writer().register_schema(

@@ -1,9 +1,9 @@
 """JSON Schemas generated from pymavlink's field tables, and the objects logged for messages.
 
 Every common-dialect message gets a valid draft 2020-12 schema; real messages of the kinds this
-project sends, packed and decoded by pymavlink, validate against their schema after the orjson
-round trip a reader sees (NaN arriving as null). Field values sit at the ends of their types'
-ranges, so the integer bounds are checked against what the wire really carries.
+project sends, packed and decoded by pymavlink, validate against their schema after the round
+trip a reader sees (a NaN field left out of the message). Field values sit at the ends of their
+types' ranges, so the integer bounds are checked against what the wire really carries.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import orjson
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+from logs.json_values import LEFT_OUT, LEFT_OUT_ARRAY, encode_json
 from logs.mavlink_schemas import (
     JSON_SCHEMA_DIALECT,
     message_to_json,
@@ -125,8 +126,12 @@ def test_array_lengths_are_matched_by_name_not_position() -> None:
         "maximum": 255,
         "description": "uint8_t, enum MAV_FRAME",
     }
-    assert props["x"]["type"] == ["number", "null"]
-    assert "unit m" in props["x"]["description"]
+    assert props["x"]["type"] == "number"
+    assert "unit m" in props["x"]["description"] and LEFT_OUT in props["x"]["description"]
+    # floats are optional (left out when not finite), everything else is required
+    required = schema_for(mavlink2.MAVLink_odometry_message)["required"]
+    assert "frame_id" in required and "time_usec" in required
+    assert "x" not in required and "q" not in required
 
 
 def test_integer_ranges_follow_the_mavlink_types() -> None:
@@ -139,7 +144,8 @@ def test_integer_ranges_follow_the_mavlink_types() -> None:
     )
     assert "bitmask" in heartbeat["base_mode"]["description"]
     wheel = schema_for(mavlink2.MAVLink_wheel_distance_message)["properties"]
-    assert wheel["distance"]["items"] == {"type": ["number", "null"]}
+    assert wheel["distance"]["items"] == {"type": "number"}
+    assert LEFT_OUT_ARRAY in wheel["distance"]["description"]
     statustext = schema_for(mavlink2.MAVLink_statustext_message)["properties"]
     assert statustext["text"] == {"type": "string", "maxLength": 50, "description": "char[50]"}
 
@@ -158,28 +164,28 @@ def test_decoded_message_validates_after_the_orjson_round_trip(name: str, extrem
     # Given a real message of this kind, packed and decoded by pymavlink
     decoded = _wire_round_trip(_build(name, extreme))
     # When it is logged and read back
-    obj = orjson.loads(orjson.dumps(message_to_json(decoded)))
-    # Then it validates, with every field present and NaN turned into null
+    obj = orjson.loads(encode_json(message_to_json(decoded)))
+    # Then it validates, with every finite field present and the NaN ones left out
     validator = jsonschema.Draft202012Validator(schema_for(type(decoded)))
     errors = [f"{list(e.path)}: {e.message}" for e in validator.iter_errors(obj)]
     assert not errors, errors
     assert obj["mavpackettype"] == name
-    assert obj == {key: _nan_to_none(value) for key, value in decoded.to_dict().items()}
+    assert obj == {key: value for key, value in decoded.to_dict().items() if _finite(value)}
 
 
-def _nan_to_none(value: Any) -> Any:
-    if isinstance(value, float) and math.isnan(value):
-        return None
+def _finite(value: Any) -> bool:
+    if isinstance(value, float):
+        return math.isfinite(value)
     if isinstance(value, list):
-        return [_nan_to_none(v) for v in value]
-    return value
+        return all(map(_finite, value))
+    return True
 
 
-def test_nan_fields_become_null() -> None:
+def test_non_finite_fields_are_left_out() -> None:
     attitude = mavlink2.MAVLink_attitude_message(1000, 0.1, math.nan, 0.3, 0.0, 0.0, math.inf)
-    obj = orjson.loads(orjson.dumps(message_to_json(_wire_round_trip(attitude))))
-    assert obj["pitch"] is None and obj["yawspeed"] is None
-    assert obj["roll"] == pytest.approx(0.1)
+    obj = orjson.loads(encode_json(message_to_json(_wire_round_trip(attitude))))
+    assert "pitch" not in obj and "yawspeed" not in obj
+    assert obj["roll"] == pytest.approx(0.1) and obj["time_boot_ms"] == 1000
 
 
 def test_char_fields_end_at_the_first_nul_and_byte_arrays_become_lists() -> None:
@@ -190,7 +196,7 @@ def test_char_fields_end_at_the_first_nul_and_byte_arrays_become_lists() -> None
     assert message_to_json(statustext)["text"] == "armed"
     assert message_to_json(rtcm)["data"] == list(range(180))
     jsonschema.validate(
-        orjson.loads(orjson.dumps(message_to_json(rtcm))),
+        orjson.loads(encode_json(message_to_json(rtcm))),
         schema_for(mavlink2.MAVLink_gps_rtcm_data_message),
     )
 

@@ -90,9 +90,9 @@ TRUTH_SCHEMA = {
     "type": "object",
     "properties": {
         "step": {"type": "integer"},
-        **{name: {"type": ["number", "null"]} for name in ("x", "y", "z", "vx", "vy", "vz")},
+        **{name: {"type": "number"} for name in ("x", "y", "z", "vx", "vy", "vz")},
     },
-    "required": ["step", "x", "y", "z", "vx", "vy", "vz"],
+    "required": ["step"],  # a number is left out when it is not finite
 }
 
 
@@ -405,7 +405,7 @@ def test_round_trip_of_a_finished_file(tmp_path: Path) -> None:
             jsonschema.validate(orjson.loads(message.data), orjson.loads(schema.data))
     truth = [orjson.loads(m.data) for _, _, m in by_topic[TOPIC_TRUTH]]
     assert [t["step"] for t in truth] == list(range(20))
-    assert all(t["vx"] is None for t in truth)  # NaN written as null
+    assert all("vx" not in t and t["vy"] == 0.0 for t in truth)  # NaN: the field left out
     assert by_topic[TOPIC_TF][0][0].name == "foxglove.FrameTransform"
     assert by_topic[TOPIC_LOG][0][0].name == "foxglove.Log"
 
@@ -494,11 +494,12 @@ def test_numpy_values_are_logged_as_plain_numbers(tmp_path: Path) -> None:
     import numpy as np
 
     with Recorder(tmp_path / "np.mcap", metadata={}) as rec:
-        obj = {"a": np.float64(1.5), "v": np.array([1.0, np.nan])}
+        obj = {"a": np.float64(1.5), "v": np.array([1.0, 2.0]), "w": np.array([1.0, np.nan])}
         rec.json("/x", obj, LOG_EPOCH_NS, schema_name="x", schema={"type": "object"})
     with open(tmp_path / "np.mcap", "rb") as f:
         (_, _, message) = next(iter(make_reader(f).iter_messages()))
-    assert orjson.loads(message.data) == {"a": 1.5, "v": [1.0, None]}
+    # the array with a NaN is left out as a whole (logs/json_values.py)
+    assert orjson.loads(message.data) == {"a": 1.5, "v": [1.0, 2.0]}
 
 
 def test_null_recorder_takes_every_call_and_writes_nothing(tmp_path: Path) -> None:
