@@ -10,8 +10,10 @@ handling to :class:`logs.recorder.Recorder`. Nothing here reads the wall clock e
 from __future__ import annotations
 
 import logging
+import sysconfig
 import time
 from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -42,6 +44,14 @@ _NOT_DECODED = frozenset(
 )
 # SETUP_SIGNING carries the signing key: it is never written, raw or decoded (§4.4).
 _NEVER_LOGGED = frozenset({"SETUP_SIGNING"})
+
+
+def source_roots() -> tuple[str, ...]:
+    """The folders a log message's file is named relative to: the one holding this project's
+    packages, site-packages and the standard library (:func:`logs.foxglove_schemas.source_file`)."""
+    installed = sysconfig.get_paths()
+    folders = [installed[key] for key in ("purelib", "platlib", "stdlib", "platstdlib")]
+    return (str(Path(__file__).absolute().parents[1]), *folders)
 
 
 def _pose_ned(
@@ -261,6 +271,7 @@ class FlightLog:
     def python_log_handler(self) -> logging.Handler:
         """A ``logging`` handler that puts the process's Python log records on ``/log``."""
         flight_log = self
+        roots = source_roots()
 
         class _ToFlightLog(logging.Handler):
             def emit(self, record: logging.LogRecord) -> None:
@@ -272,7 +283,7 @@ class FlightLog:
                         fox.log_level_from_python(record.levelno),
                         self.format(record),
                         record.name,
-                        record.pathname,
+                        fox.source_file(record.pathname, roots),
                         record.lineno,
                     ),
                     log_time,

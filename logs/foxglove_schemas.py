@@ -8,14 +8,16 @@ log_time base (the 3D panel looks transforms up by the in-message timestamp, mca
 
 Every field is required, as in Foxglove's own schemas, so the writer publishes a transform or
 pose only when all of its numbers are finite (a non-finite number has no JSON form and is left
-out, :mod:`logs.json_values`).
+out, :mod:`logs.json_values`). A log message names its source file relative to the folder that
+holds its package (``fcu/app.py``), never as an absolute path of the machine that ran.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import PurePath
 from typing import Any
 
 __all__ = [
@@ -44,6 +46,7 @@ __all__ = [
     "log_level_from_mav_severity",
     "log_level_from_python",
     "pose_in_frame",
+    "source_file",
     "static_map_enu_to_map_ned",
 ]
 
@@ -279,6 +282,22 @@ def pose_in_frame(
             },
         },
     }
+
+
+def source_file(pathname: str, roots: Iterable[str]) -> str:
+    """The ``file`` of a log message: ``pathname`` (a Python log record's, absolute on the
+    machine that ran) relative to the deepest of ``roots`` (folders that hold packages) that
+    holds it, with ``/`` separators: ``/home/u/mars-sitl/fcu/app.py`` -> ``fcu/app.py``. A file
+    under none of them gives its name alone; a relative ``pathname`` is kept as it is."""
+    path = PurePath(pathname)
+    if not path.is_absolute():
+        return path.as_posix()
+    best: PurePath | None = None
+    for root in roots:
+        base = PurePath(root)
+        if path.is_relative_to(base) and (best is None or len(base.parts) > len(best.parts)):
+            best = base
+    return path.name if best is None else path.relative_to(best).as_posix()
 
 
 def log_entry(
