@@ -10,8 +10,10 @@ handling to :class:`logs.recorder.Recorder`. Nothing here reads the wall clock e
 from __future__ import annotations
 
 import logging
+import sysconfig
 import time
 from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -42,6 +44,14 @@ _NOT_DECODED = frozenset(
 )
 # SETUP_SIGNING carries the signing key: it is never written, raw or decoded (§4.4).
 _NEVER_LOGGED = frozenset({"SETUP_SIGNING"})
+
+
+def source_roots() -> tuple[str, ...]:
+    """The folders a log message's file is named relative to: the one holding this project's
+    packages, site-packages and the standard library (:func:`logs.foxglove_schemas.source_file`)."""
+    installed = sysconfig.get_paths()
+    folders = [installed[key] for key in ("purelib", "platlib", "stdlib", "platstdlib")]
+    return (str(Path(__file__).absolute().parents[1]), *folders)
 
 
 def _pose_ned(
@@ -228,6 +238,8 @@ class FlightLog:
                 schema=fox.FRAME_TRANSFORM_SCHEMA,
             )
         translation, rotation = pose
+        if not fox.finite_pose(translation, rotation):
+            return  # no JSON form (logs/foxglove_schemas.py); the 3D panel keeps the last pose
         self.recorder.json(
             topics.TOPIC_TF,
             fox.frame_transform(log_time, fox.FRAME_MAP_NED, child, translation, rotation),
@@ -259,6 +271,7 @@ class FlightLog:
     def python_log_handler(self) -> logging.Handler:
         """A ``logging`` handler that puts the process's Python log records on ``/log``."""
         flight_log = self
+        roots = source_roots()
 
         class _ToFlightLog(logging.Handler):
             def emit(self, record: logging.LogRecord) -> None:
@@ -270,7 +283,7 @@ class FlightLog:
                         fox.log_level_from_python(record.levelno),
                         self.format(record),
                         record.name,
-                        record.pathname,
+                        fox.source_file(record.pathname, roots),
                         record.lineno,
                     ),
                     log_time,
@@ -318,15 +331,17 @@ class FlightLog:
         self._next_clock_s = now_wall_s + CLOCK_PERIOD_S
         wall = now_wall_s - self._wall0_s
         sim = self.time_usec * 1e-6
+        record: dict[str, Any] = {
+            "time_usec": self.time_usec,
+            "sim_time_s": sim,
+            "wall_time_s": wall,
+            "stalls": stalls,
+        }
+        if wall > 0:
+            record["real_time_factor"] = sim / wall  # left out before the wall clock moved
         self.recorder.json(
             topics.TOPIC_CLOCK,
-            {
-                "time_usec": self.time_usec,
-                "sim_time_s": sim,
-                "wall_time_s": wall,
-                "real_time_factor": sim / wall if wall > 0 else None,
-                "stalls": stalls,
-            },
+            record,
             self._log_time(),
             schema_name="mars.sim.Clock",
             schema=CLOCK_SCHEMA,
