@@ -5,13 +5,19 @@ Foxglove recognises a schema only by its exact name (``foxglove.FrameTransform``
 below are written from the documented fields of those types (Foxglove SDK schema reference),
 limited to the fields this project fills. Time fields are ``{"sec": int, "nsec": int}`` on the
 log_time base (the 3D panel looks transforms up by the in-message timestamp, mcap.md §2.1).
+
+Every field is required, as in Foxglove's own schemas, so the writer publishes a transform or
+pose only when all of its numbers are finite (a non-finite number has no JSON form and is left
+out, :mod:`logs.json_values`). A log message names its source file relative to the folder that
+holds its package (``fcu/app.py``), never as an absolute path of the machine that ran.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import PurePath
 from typing import Any
 
 __all__ = [
@@ -33,12 +39,14 @@ __all__ = [
     "SCHEMA_FRAME_TRANSFORM",
     "SCHEMA_LOG",
     "SCHEMA_POSE_IN_FRAME",
+    "finite_pose",
     "foxglove_time",
     "frame_transform",
     "log_entry",
     "log_level_from_mav_severity",
     "log_level_from_python",
     "pose_in_frame",
+    "source_file",
     "static_map_enu_to_map_ned",
 ]
 
@@ -234,6 +242,11 @@ def frame_transform(
     }
 
 
+def finite_pose(translation: Sequence[float], rotation_xyzw: Sequence[float]) -> bool:
+    """True when every number of a pose is finite, so its transform or pose can be written."""
+    return all(map(math.isfinite, translation)) and all(map(math.isfinite, rotation_xyzw))
+
+
 def static_map_enu_to_map_ned(timestamp_ns: int) -> dict[str, Any]:
     """The ``map_enu -> map_ned`` transform (no translation), published once at the start."""
     return frame_transform(
@@ -269,6 +282,22 @@ def pose_in_frame(
             },
         },
     }
+
+
+def source_file(pathname: str, roots: Iterable[str]) -> str:
+    """The ``file`` of a log message: ``pathname`` (a Python log record's, absolute on the
+    machine that ran) relative to the deepest of ``roots`` (folders that hold packages) that
+    holds it, with ``/`` separators: ``/home/u/mars-sitl/fcu/app.py`` -> ``fcu/app.py``. A file
+    under none of them gives its name alone; a relative ``pathname`` is kept as it is."""
+    path = PurePath(pathname)
+    if not path.is_absolute():
+        return path.as_posix()
+    best: PurePath | None = None
+    for root in roots:
+        base = PurePath(root)
+        if path.is_relative_to(base) and (best is None or len(base.parts) > len(best.parts)):
+            best = base
+    return path.name if best is None else path.relative_to(best).as_posix()
 
 
 def log_entry(
