@@ -50,7 +50,7 @@ from typing import Any
 
 from logs.reader import LogError, LogFile, decode_json, open_log
 from logs.topics import METADATA_RUN, NS_PER_S, TOPIC_CTRL_PREFIX, TOPIC_TRUTH, sim_time_s
-from logs.tracking_metrics import TrackingAccumulator, TrackingFigures
+from sim_bridge.common.tracking_metrics import TrackingAccumulator, TrackingFigures
 
 TOPIC_REF = TOPIC_CTRL_PREFIX + "ref"
 TOPIC_XY = TOPIC_CTRL_PREFIX + "xy"

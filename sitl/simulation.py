@@ -22,8 +22,8 @@ from fcu.control.loop import LoopOutput
 from fcu.control.mixer import mix
 from fcu.guidance.reference import FlatReference, Trajectory
 from fcu.telemetry.flight_log import FlightLog
-from logs.tracking_metrics import TrackingAccumulator
 from sim_bridge.common.state import VehicleState
+from sim_bridge.common.tracking_metrics import TrackingAccumulator
 from sim_bridge.environment.gust_profile import GustProfile
 from sim_bridge.environment.gusts import GustModel, WindSample
 from sim_bridge.plant.actuators import ActuatorCommands, clamp_commands

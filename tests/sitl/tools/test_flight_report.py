@@ -19,7 +19,7 @@ from logs.flight_report import TOPIC_REF, flight_figures
 from logs.reader import LogError, open_log
 from logs.recorder import Recorder
 from logs.topics import TOPIC_TRUTH, log_time_ns
-from logs.tracking_metrics import TrackingAccumulator, TrackingFigures
+from sim_bridge.common.tracking_metrics import TrackingAccumulator, TrackingFigures
 from sim_bridge.environment.gust_profile import resolve_gust_profile
 from sitl.cli import open_simulate_log
 from sitl.simulation import SimulationConfig, simulate

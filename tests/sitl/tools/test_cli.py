@@ -72,7 +72,7 @@ def test_simulate_writes_the_report(tmp_path: Path, controller: str) -> None:
 def test_simulate_flies_a_waypoint_file_with_a_seed(tmp_path: Path) -> None:
     """Given the bundled survey trajectory, a gust file path and a seed, the run flies it."""
     profile = (
-        Path(__file__).parents[1] / "sim_bridge" / "environment" / "gust_profiles" / "S1_light.json"
+        Path(__file__).parents[3] / "sim_bridge" / "environment" / "gust_profiles" / "S1_light.json"
     )
     result = mars_sitl(
         "simulate",

@@ -47,7 +47,7 @@ from logs.flight_report import flight_figures
 from logs.json_values import LEFT_OUT
 from logs.mavlink_schemas import schema_for
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 LAYOUT_PATH = ROOT / "docs" / "foxglove-layout.json"
 
 # --- the subset Foxglove reads ---------------------------------------------------------------

@@ -33,8 +33,8 @@ Three checks, each true on any CPU:
 CI flies these tests a second time under a reduced ``NPY_DISABLE_CPU_FEATURES`` set (.ci/run),
 so a recording that only one CPU can reproduce fails in CI, not on a user's machine.
 
-Re-record (``python tests/test_determinism.py --record``) only for a change that is meant to
-change the flight, and say so in its commit.
+Re-record (``python tests/sitl/flight/test_determinism.py --record``) only for a change that
+is meant to change the flight, and say so in its commit.
 """
 
 from __future__ import annotations
@@ -52,9 +52,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
 from numeric_fingerprint import numeric_fingerprint
 from sitl_harness import HOP_PLAN, SitlPorts
 
@@ -77,20 +74,21 @@ from sim_bridge.wire.param_server import ParameterServer
 from sitl.simulation import SimulationConfig, simulate
 from sitl.trajectory_files import FigureEight, resolve_trajectory
 
-REFERENCE_PATH = Path(__file__).resolve().parent / "data" / "reference_flights.json"
+REFERENCE_PATH = Path(__file__).resolve().parents[2] / "data" / "reference_flights.json"
 CHECKPOINT_STEPS = 1000
 SAMPLE_STEPS = 100  # a sampled state every 0.25 s at 400 Hz: 40 to 80 rows per flight
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 
 # Cross-machine tolerance on every sampled value (|got - recorded| <= TOLERANCE * max(1, |v|)):
 # metres, m/s, radians, rad/s and the rotor commands alike. Flown on one CPU with every other
 # kernel set it can run (OpenBLAS's Haswell, Zen and Sandybridge kernels against SkylakeX;
 # numpy's SIMD dispatch at X86_V2 and X86_V3 against X86_V4), the flights stayed within
-# MEASURED_SPREAD of the recorded ones (``python tests/test_determinism.py --compare`` prints
-# the figure; the largest is the FESO figure-eight's rotor command, where the finite-time terms
-# amplify a 16th-digit difference). A real change is far larger: a true mass 1 ppm off moves
-# every case by about 1e-6 within 10 s (test_the_tolerance_sees_a_one_ppm_change). The
-# tolerance sits a hundred times above the spread and a hundred times below that change.
+# MEASURED_SPREAD of the recorded ones (``python tests/sitl/flight/test_determinism.py
+# --compare`` prints the figure; the largest is the FESO figure-eight's rotor command, where
+# the finite-time terms amplify a 16th-digit difference). A real change is far larger: a true
+# mass 1 ppm off moves every case by about 1e-6 within 10 s
+# (test_the_tolerance_sees_a_one_ppm_change). The tolerance sits a hundred times above the
+# spread and a hundred times below that change.
 MEASURED_SPREAD = 1e-10
 TOLERANCE = 1e-8
 # The lockstep flight crosses the wire in MAVLink's float32 fields (ODOMETRY, HIL_SENSOR): now
@@ -401,4 +399,4 @@ if __name__ == "__main__":
     elif sys.argv[1:] == ["--compare"]:
         compare()
     else:
-        raise SystemExit("usage: python tests/test_determinism.py --record | --compare")
+        raise SystemExit("usage: python tests/sitl/flight/test_determinism.py --record | --compare")

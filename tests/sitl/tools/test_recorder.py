@@ -73,7 +73,7 @@ from logs.topics import (
 )
 from sim_bridge.common.frames import quat_rotate
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+REPO_ROOT = Path(__file__).resolve().parents[3]
 DT_NS = 10_000_000  # 0.01 s steps
 LINK_FCU_TO_GCS = {
     "link": "gcs",

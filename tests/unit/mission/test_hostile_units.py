@@ -1,4 +1,4 @@
-"""Unit reproductions of what the hostile-input test (tests/test_hostile_input.py) found.
+"""Unit reproductions of what the hostile-input test (tests/hostile/test_hostile_input.py) found.
 
 Each test replays the input that crashed a handler or went uncounted, against the real
 component on real loopback sockets where it has one.

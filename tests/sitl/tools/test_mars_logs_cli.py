@@ -33,7 +33,7 @@ from logs.reader import LogError, open_log
 from logs.replay import link_topic, parse_url
 from logs.topics import LOG_EPOCH_NS, METADATA_RUN, NS_PER_S, TOPIC_TRUTH
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[3]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 SUBPROCESS_TIMEOUT_S = 60
 RECEIVE_IDLE_TIMEOUT_S = 3.0  # the listener gives up this long after the last datagram

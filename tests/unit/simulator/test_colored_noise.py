@@ -2,8 +2,9 @@
 
 Gusts and navigation errors are made a block of steps at a time; a flight is reproducible only
 if a block gives exactly the states a step-by-step loop x_{k+1} = Phi x_k + w_k would, and the
-reference flights of tests/test_determinism.py were recorded when the scalar recursion ran in
-scipy.signal.lfilter. Both are compared on the bytes of every float, not with a tolerance.
+reference flights of tests/sitl/flight/test_determinism.py were recorded when the scalar
+recursion ran in scipy.signal.lfilter. Both are compared on the bytes of every float, not with
+a tolerance.
 """
 
 from __future__ import annotations
