@@ -171,7 +171,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     print(node.costs.line("fcu", counters.steps), flush=True)
     print(f"fcu: waiting: {node.waiter.summary()}", flush=True)
-    signing = node.signing_summary()
+    signing = node.signing.summary()
     if signing["signing"] == "on" or counters.signing_changes:
         rejected = sum(link.counters.signing.rejected for link in links.ground())
         print(

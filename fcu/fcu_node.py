@@ -1,8 +1,10 @@
-"""The FCU process's MAVLink module: links, routing, and the services a ground station uses.
+"""The FCU process's MAVLink module: links, the run loop, the lockstep step and routing.
 
-Everything that touches the wire in the flight stack is here; the behaviour lives in pure
-cores (commander, navigator, mission server, parameter server, telemetry, control loop) that
-this module feeds with decoded messages and whose answers it packs and sends.
+Everything that touches the wire in the flight stack is here and in the services it registers
+(fcu.services: commands, missions, parameters, signing, heartbeat, telemetry, failsafes); the
+behaviour lives in pure cores (commander, navigator, mission server, parameter server,
+telemetry, control loop) that they feed with decoded messages and whose answers they pack and
+send.
 
 Clocks (ARCHITECTURE.md "Time"): the control step, the navigator and the mission hold times
 run on the simulator's ``time_usec``, counted from the step at which the vehicle was first
@@ -19,26 +21,15 @@ import select
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from collections.abc import Callable
 
-import orjson
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu import commander as cmd
-from fcu.commander import ArmCheck, Commander, CommandOutcome, CommandRequest
+from fcu.commander import ArmCheck, Commander
 from fcu.control.flat_gains import FlatGains
 from fcu.control.loop import IDLE, ControlLoop, LoopOutput
-from fcu.fcu_params import (
-    GCS_ACTION_HOLD,
-    GCS_ACTION_LAND,
-    GCS_ACTION_RTL,
-    FcuParams,
-    controller_name,
-)
+from fcu.fcu_params import FcuParams, controller_name
 from fcu.mission.failsafe import LinkWatch
-from fcu.mission.flight_modes import FlightMode, base_mode, encode
-from fcu.mission.items import MissionItem
 from fcu.mission.nav_params import NavParams
 from fcu.mission.navigator import (
     CurrentChanged,
@@ -47,16 +38,22 @@ from fcu.mission.navigator import (
     NavigatorOutput,
     StatusText,
 )
-from fcu.mission.protocol import (
-    MissionServer,
-    Partner,
-    SendAck,
-    SendCount,
-    SendCurrent,
-    SendItem,
-    SendRequestInt,
-    SendStatusText,
+from fcu.mission.protocol import MissionServer
+from fcu.services.base import (
+    AUTOPILOT_COMPONENT_ID,
+    ON_ARRIVAL_ONLY,
+    FcuCounters,
+    FcuLinks,
+    Registry,
+    Service,
 )
+from fcu.services.commands import CommandService
+from fcu.services.failsafes import FailsafeService
+from fcu.services.heartbeat import HeartbeatService, system_state
+from fcu.services.missions import MissionService
+from fcu.services.parameters import ParameterService, flight_guard
+from fcu.services.signing import SigningService
+from fcu.services.telemetry import TelemetryService
 from fcu.telemetry.flight_log import FlightLog
 from fcu.telemetry.messages import TelemetrySnapshot, build_message
 from fcu.telemetry.streams import StreamScheduler
@@ -69,22 +66,10 @@ from sim_bridge.wire.codec import layout_of, pack_frame
 from sim_bridge.wire.link import Router, UdpLink, message_target
 from sim_bridge.wire.lockstep_wait import SpinWait
 from sim_bridge.wire.param_server import ParameterServer
-from sim_bridge.wire.param_service import PARAM_MESSAGES, addressed_to, handle_param_message
-from sim_bridge.wire.signing import KEY_LEN_B
 from sim_bridge.wire.statustext import StatusTexts
 
-AUTOPILOT_COMPONENT_ID = 1  # QGC and MAVSDK only take component 1 for the autopilot (§2.1)
-HEARTBEAT_PERIOD_S = 1.0
-MISSION_CURRENT_PERIOD_S = 1.0  # §2.6: streamed at 1 Hz and on change
-SIGNING_REPORT_PERIOD_S = 10.0  # rejected-frame counts: at the first, then at most this often
-FLIGHT_SW_VERSION = (0, 1, 0)
-FIRMWARE_VERSION_TYPE_DEV = 0
-CAPABILITIES = (
-    mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-    | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-    | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-    | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-)
+__all__ = ["AUTOPILOT_COMPONENT_ID", "FcuCounters", "FcuLinks", "FcuNode"]
+
 _HIL_ACTUATOR_CONTROLS = layout_of(mavlink2.MAVLink_hil_actuator_controls_message)
 _POLL_S = 0.005  # longest select(): telemetry (50 Hz streams) is then at most 5 ms late
 # Telemetry, mission-protocol timeouts and failsafes run at most this often (wall time), as
@@ -94,46 +79,6 @@ HOUSEKEEPING_PERIOD_S = 0.001
 _HIL_MESSAGES = frozenset(
     {"HIL_SENSOR", "HIL_STATE_QUATERNION", "ODOMETRY", "HIL_GPS", "DEBUG_FLOAT_ARRAY"}
 )
-_MISSION_MESSAGES = frozenset(
-    {
-        "MISSION_COUNT",
-        "MISSION_ITEM_INT",
-        "MISSION_ITEM",
-        "MISSION_REQUEST_LIST",
-        "MISSION_REQUEST_INT",
-        "MISSION_REQUEST",
-        "MISSION_ACK",
-        "MISSION_CLEAR_ALL",
-        "MISSION_SET_CURRENT",
-    }
-)
-
-
-@dataclass(slots=True)
-class FcuCounters:
-    steps: int = 0
-    stalls: int = 0  # sensor frames the simulator re-sent: our answer did not reach it in time
-    sim_losses: int = 0
-    gcs_failsafes: int = 0
-    commands: int = 0
-    forwarded: int = 0
-    rejected_nav: int = 0  # ODOMETRY that could not be read or was not finite: not flown on
-    handler_errors: int = 0  # messages whose handling raised: reported, the process goes on
-    signing_changes: int = 0  # keys installed or removed by SETUP_SIGNING
-    setup_signing_refused: int = 0  # SETUP_SIGNING not for us, untrusted, or malformed
-
-
-@dataclass(frozen=True, slots=True)
-class FcuLinks:
-    hil: UdpLink
-    gcs: UdpLink
-    api: UdpLink
-
-    def ground(self) -> tuple[UdpLink, UdpLink]:
-        return (self.gcs, self.api)
-
-    def all(self) -> tuple[UdpLink, UdpLink, UdpLink]:
-        return (self.hil, self.gcs, self.api)
 
 
 class FcuNode:
@@ -163,7 +108,7 @@ class FcuNode:
         self.ltp = ltp
         self.dt_s = 1.0 / rate_hz
         self.params = ParameterServer(
-            [fcu_params, VehicleParams(), FlatGains(), NavParams()], guard=self._param_guard
+            [fcu_params, VehicleParams(), FlatGains(), NavParams()], guard=flight_guard(self)
         )
         self.missions = MissionServer()
         self.navigator = Navigator(NavParams(), ltp)
@@ -182,8 +127,7 @@ class FcuNode:
         # after the step's answer has gone out
         self._hil_frames: tuple[list[bytes], list[bytes]] = ([], [])
         self._reported_landed_state = mavlink2.MAV_LANDED_STATE_ON_GROUND
-        self._sys_status_due = False  # SYS_STATUS out of its 1 Hz turn (the health changed)
-        self._log_error_reported = False
+        self.sys_status_due = False  # SYS_STATUS out of its 1 Hz turn (the health changed)
         self.gcs_watch = LinkWatch(fcu_params.gcs_timeout_s)
         self.sim_watch = LinkWatch(fcu_params.sim_timeout_s)
         self.nav: VehicleState | None = None
@@ -194,13 +138,7 @@ class FcuNode:
         self._stepped_usec: int | None = None
         self._pending_usec: int | None = None
         self._last_answer: dict[str, object] | None = None  # the fields of the last answer
-        self._next_heartbeat_s = 0.0
-        self._next_mission_current_s = 0.0
-        self._last_mission_current: tuple[int, int, int] | None = None
         self._status_texts = StatusTexts()
-        self._signing_reported: dict[str, int] = {}
-        self._next_signing_report_s = 0.0
-        self.set_signing_key(signing_key)
         self.flight_log = flight_log
         if flight_log is not None:
             self.loop.tracing = True
@@ -210,6 +148,28 @@ class FcuNode:
                 else:
                     link.tap_rx = self._tap(flight_log, link.name, received=True)
                     link.tap_tx = self._tap(flight_log, link.name, received=False)
+        # The services, one per protocol (fcu.services): each claims its message types, no
+        # type twice; their wall-clock duties run in this order.
+        self.heartbeat = HeartbeatService(self)
+        self.mission_service = MissionService(self)
+        self.signing = SigningService(self)
+        self.services = Registry(
+            [
+                self.heartbeat,
+                TelemetryService(self),
+                self.mission_service,
+                self.signing,
+                FailsafeService(self, self.heartbeat),
+                CommandService(self),
+                ParameterService(self),
+            ]
+        )
+        self.signing.install(signing_key)
+
+    def register(self, service: Service) -> None:
+        """One more service: its messages are handed to it, its duties ticked after the
+        others'. A message type another service claims is refused (ValueError)."""
+        self.services.add(service)
 
     @staticmethod
     def _tap(flight_log: FlightLog, link: str, *, received: bool) -> Callable[[bytes], None]:
@@ -238,30 +198,19 @@ class FcuNode:
         # a step read but not answered yet, or one waiting in the socket: the simulator is
         # waiting for us, any silence measured is this process's own (descheduled)
         owed = self._pending_usec is not None
-        fresh = fresh and (recent or owed or self._sim_data_waiting())
+        fresh = fresh and (recent or owed or self.sim_data_waiting())
         return ArmCheck(nav_ok=self.nav is not None and fresh, sim_ok=fresh)
 
-    def _sim_data_waiting(self) -> bool:
+    def start_flight_clock(self) -> None:
+        """The vehicle is armed: the flight clock counts from this step if it is not running."""
+        if self._epoch_usec is None:
+            self._epoch_usec = self.time_usec
+
+    def sim_data_waiting(self) -> bool:
         """Something from the simulator is in the HIL socket, not read yet: when this process
         was descheduled after its last select(), the silence it measures is its own."""
         ready, _, _ = select.select([self.links.hil], [], [], 0.0)
         return bool(ready)
-
-    def _param_guard(self, name: str, value: float) -> str | None:
-        del value
-        if name == "CTRL_TYPE" and self.commander.armed and not self.navigator.on_ground:
-            return "CTRL_TYPE can only change on the ground"
-        return None
-
-    def _apply_params(self) -> None:
-        """Hand the tables in force to the cores that use them."""
-        fcu_params = self.fcu_params
-        self.loop.vehicle = self.params.table(VehicleParams)
-        self.loop.gains = self.params.table(FlatGains)
-        self.loop.controller_name = controller_name(fcu_params)
-        self.navigator.params = self.params.table(NavParams)
-        self.gcs_watch.timeout_s = fcu_params.gcs_timeout_s
-        self.sim_watch.timeout_s = fcu_params.sim_timeout_s
 
     # ---- sending ------------------------------------------------------------------------
 
@@ -279,41 +228,6 @@ class FcuNode:
             self.flight_log.status(severity, text, "fcu")
         for msg in self._status_texts.messages(severity, text):
             self.send_ground(msg)
-
-    def _heartbeat(self) -> mavlink2.MAVLink_heartbeat_message:
-        mode = self.navigator.mode
-        if self.sim_watch.lost:
-            state = mavlink2.MAV_STATE_CRITICAL
-        elif self.commander.armed:
-            state = mavlink2.MAV_STATE_ACTIVE
-        else:
-            state = mavlink2.MAV_STATE_STANDBY
-        return mavlink2.MAVLink_heartbeat_message(
-            mavlink2.MAV_TYPE_COAXIAL,
-            mavlink2.MAV_AUTOPILOT_GENERIC,
-            base_mode(self.commander.armed),
-            encode(mode),
-            state,
-            3,
-        )
-
-    def _autopilot_version(self) -> mavlink2.MAVLink_autopilot_version_message:
-        major, minor, patch = FLIGHT_SW_VERSION
-        version = (major << 24) | (minor << 16) | (patch << 8) | FIRMWARE_VERSION_TYPE_DEV
-        return mavlink2.MAVLink_autopilot_version_message(
-            CAPABILITIES,
-            version,
-            0,
-            0,
-            0,
-            [0] * 8,
-            [0] * 8,
-            [0] * 8,
-            0,
-            0,
-            self.system_id,
-            [0] * 18,
-        )
 
     def snapshot(self) -> TelemetrySnapshot:
         nav_out = self.nav_out
@@ -334,7 +248,7 @@ class FcuNode:
             imu_ok=self.sim_watch.last_seen_s is not None,
             arming_checks_ok=True,
             stalls=self.counters.stalls,
-            system_status=self._heartbeat().system_status,
+            system_status=system_state(self.commander.armed, self.sim_watch.lost),
             comm_errors=self.comm_errors(),
             comm_received=sum(link.counters.rx_messages for link in self.links.ground()),
         )
@@ -344,19 +258,6 @@ class FcuNode:
         signing) plus SETUP_SIGNING requests refused, since boot."""
         refused = sum(link.counters.rejected for link in self.links.ground())
         return refused + self.counters.setup_signing_refused
-
-    def _send_message_by_id(self, link: UdpLink, message_id: int, param: float) -> None:
-        if message_id == cmd.AUTOPILOT_VERSION_ID:
-            link.send(self._autopilot_version())
-        elif message_id == cmd.HEARTBEAT_ID:
-            link.send(self._heartbeat())
-        elif message_id == cmd.MESSAGE_INTERVAL_ID:
-            wanted = int(param) if math.isfinite(param) else 0
-            link.send(
-                mavlink2.MAVLink_message_interval_message(wanted, self.streams.interval_us(wanted))
-            )
-        else:
-            link.send(build_message(message_id, self.snapshot()))
 
     # ---- the loop -----------------------------------------------------------------------
 
@@ -381,7 +282,7 @@ class FcuNode:
                     try:
                         self.dispatch(link, msg)
                     except Exception as exc:  # a bug must not take the vehicle down
-                        self._internal_error(msg.get_type(), exc)
+                        self.internal_error(msg.get_type(), exc)
                 t1 = clock()
                 costs.add("MAVLink parse" if link is hil else "routing", t1 - t0)
                 t0 = t1
@@ -411,22 +312,14 @@ class FcuNode:
         received.clear()
         sent.clear()
 
-    def _report_log_failure(self) -> None:
-        """Once: the log stopped writing (a full disk); the vehicle flies on."""
-        log = self.flight_log
-        error = getattr(log.recorder, "error", None) if log is not None else None
-        if error is not None and not self._log_error_reported:
-            self._log_error_reported = True
-            self.status(mavlink2.MAV_SEVERITY_ERROR, f"log writing stopped: {error}")
-
-    def _internal_error(self, kind: str, exc: Exception) -> None:
+    def internal_error(self, kind: str, exc: Exception) -> None:
         """Count and report a failure (with its traceback on stderr); the FCU goes on."""
         self.counters.handler_errors += 1
         traceback.print_exception(exc, file=sys.stderr)
         self.status(mavlink2.MAV_SEVERITY_ERROR, f"internal error on {kind}: {type(exc).__name__}")
 
     def _wait_s(self, now: float) -> float:
-        due = min(self._next_heartbeat_s, self._next_mission_current_s)
+        due = min(self.heartbeat.next_s, self.mission_service.next_current_s)
         return max(0.0, min(due - now, _POLL_S))
 
     def dispatch(self, link: UdpLink, msg: mavlink2.MAVLink_message) -> None:
@@ -435,8 +328,11 @@ class FcuNode:
             self._from_sim(kind, msg)
             return
         self.router.learn(msg, link)
-        if kind == "SETUP_SIGNING":
-            self._setup_signing(link, msg)  # never logged, never forwarded
+        handlers = self.services.handlers
+        if kind in ON_ARRIVAL_ONLY:  # SETUP_SIGNING: never logged, never forwarded
+            service = handlers.get(kind)
+            if service is not None:
+                service.handle(link, msg, time.perf_counter())
             return
         if self.flight_log is not None:
             self.flight_log.message(msg)
@@ -451,12 +347,9 @@ class FcuNode:
             AUTOPILOT_COMPONENT_ID,
         ):
             return
-        if kind in ("COMMAND_LONG", "COMMAND_INT"):
-            self._command(link, kind, msg)
-        elif kind in _MISSION_MESSAGES:
-            self._mission(link, kind, msg, now)
-        elif kind in PARAM_MESSAGES and addressed_to(msg, self.system_id, AUTOPILOT_COMPONENT_ID):
-            self._param(link, msg)
+        service = handlers.get(kind)
+        if service is not None:
+            service.handle(link, msg, now)
 
     def _forward(self, came_from: UdpLink, msg: mavlink2.MAVLink_message) -> None:
         if msg.get_type() == "SETUP_SIGNING":
@@ -491,7 +384,7 @@ class FcuNode:
                 self.counters.rejected_nav += 1
                 return
             if self.nav is None:
-                self._sys_status_due = True  # the pre-arm checks can pass from now on
+                self.sys_status_due = True  # the pre-arm checks can pass from now on
             self.nav = nav
         elif kind == "HIL_SENSOR":
             if self._stepped_usec is None:
@@ -499,7 +392,7 @@ class FcuNode:
             now = time.perf_counter()
             if self.sim_watch.seen(now):
                 self.status(mavlink2.MAV_SEVERITY_NOTICE, "simulator data regained")
-                self._sys_status_due = True
+                self.sys_status_due = True
             if msg.time_usec == self._stepped_usec:
                 # the simulator re-sent a step: our answer was lost or late; answer again
                 self.counters.stalls += 1
@@ -588,7 +481,7 @@ class FcuNode:
                     )
             elif isinstance(event, CurrentChanged):
                 self.missions.current_seq = event.seq
-                self._send_mission_current()
+                self.mission_service.send_current()
                 if self.flight_log is not None:
                     self.flight_log.event(self.t_s, "current", seq=event.seq)
             elif isinstance(event, StatusText):
@@ -597,308 +490,10 @@ class FcuNode:
             self.commander.disarm()
             self.status(mavlink2.MAV_SEVERITY_INFO, "landed: disarmed")
 
-    # ---- services -----------------------------------------------------------------------
-
-    def _command(self, link: UdpLink, kind: str, msg: mavlink2.MAVLink_message) -> None:
-        self.counters.commands += 1
-        if kind == "COMMAND_INT":
-            params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z)
-            request = CommandRequest(msg.command, tuple(map(float, params)), msg.frame)
-        else:
-            params = (
-                msg.param1,
-                msg.param2,
-                msg.param3,
-                msg.param4,
-                msg.param5,
-                msg.param6,
-                msg.param7,
-            )
-            request = CommandRequest(msg.command, tuple(map(float, params)))
-        nav = self.nav or VehicleState.hover((0.0, 0.0, 0.0))
-        try:
-            outcome = self.commander.handle(self.t_s, nav, request)
-        except Exception as exc:  # the GCS is told FAILED instead of waiting for a timeout
-            self._internal_error(kind, exc)
-            outcome = CommandOutcome(cmd.FAILED)
-        if self.commander.armed and self._epoch_usec is None:
-            self._epoch_usec = self.time_usec
-        link.send(
-            mavlink2.MAVLink_command_ack_message(
-                msg.command,
-                outcome.result,
-                0,
-                0,
-                msg.get_srcSystem(),
-                msg.get_srcComponent(),
-            )
-        )
-        if outcome.text:
-            severity = (
-                mavlink2.MAV_SEVERITY_INFO
-                if outcome.result == cmd.ACCEPTED
-                else mavlink2.MAV_SEVERITY_WARNING
-            )
-            self.status(severity, outcome.text)
-        for wanted in outcome.send:
-            self._send_message_by_id(link, wanted.message_id, wanted.param)
-
-    def _mission(self, link: UdpLink, kind: str, msg: mavlink2.MAVLink_message, now: float) -> None:
-        partner = Partner(msg.get_srcSystem(), msg.get_srcComponent())
-        mission_type = getattr(msg, "mission_type", mavlink2.MAV_MISSION_TYPE_MISSION)
-        before = self.missions.mission
-        server = self.missions
-        if kind == "MISSION_COUNT":
-            out = server.on_count(now, partner, msg.count, mission_type)
-        elif kind == "MISSION_ITEM_INT":
-            out = server.on_item_int(now, partner, MissionItem.from_fields(**msg.to_dict()))
-        elif kind == "MISSION_ITEM":
-            # the float form is deprecated (§2.6): refuse it so the client switches to INT
-            out = (SendAck(partner, mavlink2.MAV_MISSION_UNSUPPORTED, mission_type),)
-        elif kind == "MISSION_REQUEST_LIST":
-            out = server.on_request_list(now, partner, mission_type)
-        elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-            out = server.on_request_int(now, partner, msg.seq, mission_type)
-        elif kind == "MISSION_ACK":
-            out = server.on_ack(now, partner, msg.type, mission_type)
-        elif kind == "MISSION_CLEAR_ALL":
-            out = server.on_clear_all(now, partner, mission_type)
-        else:  # MISSION_SET_CURRENT
-            refusal = self.navigator.set_mission_current(msg.seq)
-            out = server.on_set_current(now, partner, msg.seq)
-            if refusal is not None:
-                self.status(mavlink2.MAV_SEVERITY_WARNING, refusal)
-        if server.mission is not before:
-            nav = self.nav or VehicleState.hover((0.0, 0.0, 0.0))
-            self.navigator.set_mission(server.mission, server.current_seq, self.t_s, nav)
-            if self.flight_log is not None:
-                self.flight_log.attach(
-                    f"mission-{server.counters.uploads_accepted}.json",
-                    orjson.dumps([item.to_fields() for item in server.mission]),
-                    "application/json",
-                )
-        self._send_mission(out, link)
-
-    def _send_mission(self, out: Iterable[object], link: UdpLink | None) -> None:
-        for item in out:
-            if isinstance(item, SendStatusText):
-                self.status(mavlink2.MAV_SEVERITY_WARNING, item.text)
-                continue
-            if isinstance(item, SendCurrent):
-                self._send_mission_current()
-                continue
-            target = item.target  # type: ignore[attr-defined]
-            dest = link or self.router.link_of(target.system_id, target.component_id)
-            if dest is None:
-                continue
-            if isinstance(item, SendRequestInt):
-                message = mavlink2.MAVLink_mission_request_int_message(
-                    target.system_id, target.component_id, item.seq, item.mission_type
-                )
-            elif isinstance(item, SendAck):
-                message = mavlink2.MAVLink_mission_ack_message(
-                    target.system_id, target.component_id, item.result, item.mission_type
-                )
-            elif isinstance(item, SendCount):
-                message = mavlink2.MAVLink_mission_count_message(
-                    target.system_id, target.component_id, item.count, item.mission_type
-                )
-            elif isinstance(item, SendItem):
-                fields = item.item.to_fields()
-                message = mavlink2.MAVLink_mission_item_int_message(
-                    target_system=target.system_id, target_component=target.component_id, **fields
-                )
-            else:
-                continue
-            dest.send(message)
-
-    def _send_mission_current(self) -> None:
-        nav_out = self.nav_out
-        total = len(self.missions.mission)
-        state = nav_out.mission_state if nav_out else mavlink2.MISSION_STATE_NO_MISSION
-        if total == 0:
-            state = mavlink2.MISSION_STATE_NO_MISSION
-        in_mission = 1 if self.navigator.mode is FlightMode.MISSION else 0
-        seq = self.missions.current_seq
-        self._last_mission_current = (seq, total, state)
-        self.send_ground(mavlink2.MAVLink_mission_current_message(seq, total, state, in_mission))
-
-    def _param(self, link: UdpLink, msg: mavlink2.MAVLink_message) -> None:
-        reply = handle_param_message(self.params, msg)
-        # PARAM_VALUE after a set goes to every ground station, others to the asker (§2.7)
-        for out in reply.messages:
-            if msg.get_type() == "PARAM_SET":
-                self.send_ground(out)
-            else:
-                link.send(out)
-        if reply.refusal is not None:
-            self.status(mavlink2.MAV_SEVERITY_WARNING, reply.refusal)
-        if reply.changed is not None:
-            self._apply_params()
-
-    # ---- message signing (mavlink-protocol.md §4.4) -------------------------------------
-
-    def set_signing_key(self, key: bytes | None, initial_timestamp: int = 0) -> None:
-        """Sign the ground links (GCS and API) with ``key`` and require it from their peers;
-        None: no signing. The HIL link is the private loopback link to our own simulator and
-        stays unsigned; what the FCU forwards from it to the ground is signed on the way out."""
-        for link in self.links.ground():
-            link.set_signing_key(key, initial_timestamp)
-
-    @property
-    def signing_on(self) -> bool:
-        return self.links.gcs.signing.active
-
-    def _setup_signing(self, link: UdpLink, msg: mavlink2.MAVLink_message) -> None:
-        """SETUP_SIGNING addressed to us over a trusted link (a correctly signed frame, or any
-        ground link while no key is loaded, as PX4 without a key on USB) installs the key;
-        an all-zero key with a zero timestamp removes it. Answered by a STATUSTEXT (the
-        message has no ACK); the key is never logged, printed or forwarded."""
-        if msg.target_system != self.system_id or msg.target_component not in (
-            0,
-            AUTOPILOT_COMPONENT_ID,
-        ):
-            self.counters.setup_signing_refused += 1
-            return
-        if link.signing.active and not msg.get_signed():
-            self.counters.setup_signing_refused += 1  # only RADIO_STATUS gets here unsigned
-            return
-        key = bytes(msg.secret_key)
-        if len(key) != KEY_LEN_B:
-            self.counters.setup_signing_refused += 1
-            self.status(mavlink2.MAV_SEVERITY_WARNING, "SETUP_SIGNING refused: bad key length")
-            return
-        removing = not any(key)
-        if removing and msg.initial_timestamp != 0:
-            self.counters.setup_signing_refused += 1
-            self.status(
-                mavlink2.MAV_SEVERITY_WARNING,
-                "SETUP_SIGNING refused: an all-zero key needs a zero timestamp",
-            )
-            return
-        self.counters.signing_changes += 1
-        self.set_signing_key(None if removing else key, msg.initial_timestamp)
-        text = "signing disabled" if removing else "signing key installed"
-        if self.flight_log is not None:
-            self.flight_log.event(self.t_s, "signing", text=text)
-        self.status(mavlink2.MAV_SEVERITY_NOTICE, text)
-
-    def _report_signing(self, now: float) -> None:
-        """A STATUSTEXT when a ground link rejected frames: at once for the first, then at
-        most every SIGNING_REPORT_PERIOD_S while the count grows."""
-        if now < self._next_signing_report_s:
-            return
-        for link in self.links.ground():
-            c = link.counters.signing
-            rejected = c.rejected
-            if rejected == self._signing_reported.get(link.name, 0):
-                continue
-            self._signing_reported[link.name] = rejected
-            self._next_signing_report_s = now + SIGNING_REPORT_PERIOD_S
-            self.status(
-                mavlink2.MAV_SEVERITY_WARNING,
-                f"signing: {link.name} link rejected {rejected} frames"
-                f" ({c.unsigned_rejected} unsigned, {c.bad_signature_rejected} bad signature,"
-                f" {c.old_timestamp_rejected} old timestamp)",
-            )
-
-    def signing_summary(self) -> dict[str, str]:
-        """The signing counters of the ground links, for the log's metadata (no key)."""
-        summary = {"signing": "on" if self.signing_on else "off"}
-        for link in self.links.ground():
-            for name, value in link.counters.signing.as_strings().items():
-                summary[f"{link.name}_{name}"] = value
-        summary["signing_changes"] = str(self.counters.signing_changes)
-        summary["setup_signing_refused"] = str(self.counters.setup_signing_refused)
-        return summary
-
     # ---- wall-clock duties --------------------------------------------------------------
 
     def housekeeping(self, now: float) -> None:
-        self._heartbeat_if_due(now)
-        if self._sys_status_due:
-            # on change as well as at 1 Hz: a ground station waiting for the pre-arm health
-            # bit before arming (QGroundControl, MAVSDK, mars-gcs fly) need not wait a second
-            self._sys_status_due = False
-            self.send_ground(build_message(mavlink2.MAVLINK_MSG_ID_SYS_STATUS, self.snapshot()))
-        due = self.streams.due(now)
-        if due:
-            snap = self.snapshot()
-            for message_id in due:
-                self.send_ground(build_message(message_id, snap))
-        if now >= self._next_mission_current_s:
-            self._next_mission_current_s = now + MISSION_CURRENT_PERIOD_S
-            self._send_mission_current()
-        elif self.nav_out is not None:
-            current = (self.missions.current_seq, len(self.missions.mission))
-            last = self._last_mission_current
-            if last is None or current != last[:2] or self.nav_out.mission_state != last[2]:
-                self._send_mission_current()
-        self._send_mission(self.missions.tick(now), None)
-        self._report_signing(now)
-        self._report_log_failure()
-        self._failsafes(now)
+        """The services' duties, in their order, then the log's wall-clock sample."""
+        self.services.tick(now)
         if self.flight_log is not None:
             self.flight_log.clock(now, self.counters.stalls)
-
-    def _heartbeat_if_due(self, now: float) -> None:
-        """The 1 Hz HEARTBEAT (wall clock), to the ground and, until it answers, the simulator."""
-        if now < self._next_heartbeat_s:
-            return
-        self._next_heartbeat_s = now + HEARTBEAT_PERIOD_S
-        heartbeat = self._heartbeat()
-        self.send_ground(heartbeat)
-        if self.sim_watch.last_seen_s is None or self.sim_watch.lost:
-            self.links.hil.send(heartbeat)  # the simulator starts on our first heartbeat
-
-    def _failsafes(self, now: float) -> None:
-        silence = self.sim_watch.silence_s(now)
-        timed_out = silence is not None and silence >= self.sim_watch.timeout_s
-        sim_lost = (
-            timed_out
-            and not self.sim_watch.lost
-            and not self._sim_data_waiting()
-            and self.sim_watch.check(now)
-        )
-        if sim_lost:
-            self.counters.sim_losses += 1
-            self.status(
-                mavlink2.MAV_SEVERITY_CRITICAL,
-                f"simulator data lost for {self.sim_watch.timeout_s:g} s",
-            )
-        # In the air the vehicle stays armed in its mode: without a plant it can neither land
-        # nor fall, and a disarm would be a crash on a real vehicle; it reports CRITICAL until
-        # the simulator is back or the run is stopped.
-        if self.sim_watch.lost and self.commander.armed and self.navigator.on_ground:
-            self.commander.disarm()
-            self.status(mavlink2.MAV_SEVERITY_CRITICAL, "no simulator data: disarmed on ground")
-        if sim_lost:
-            # the state is CRITICAL from now: say so at once, not at the next 1 Hz heartbeat
-            self._next_heartbeat_s = now
-            self._heartbeat_if_due(now)
-        if self.gcs_watch.check(now):
-            self._gcs_lost()
-
-    def _gcs_lost(self) -> None:
-        action = int(self.fcu_params.gcs_action)
-        silence = self.gcs_watch.timeout_s
-        if not self.commander.armed or self.navigator.on_ground or self.nav is None:
-            self.status(mavlink2.MAV_SEVERITY_WARNING, f"GCS link lost ({silence:g} s)")
-            return
-        mode = {
-            GCS_ACTION_HOLD: FlightMode.HOLD,
-            GCS_ACTION_RTL: FlightMode.RTL,
-            GCS_ACTION_LAND: FlightMode.LAND,
-        }.get(action)
-        if mode is None:
-            self.status(mavlink2.MAV_SEVERITY_CRITICAL, f"GCS link lost ({silence:g} s): no action")
-            return
-        self.counters.gcs_failsafes += 1
-        refusal = self.navigator.request_mode(self.t_s, self.nav, mode, armed=True)
-        if self.flight_log is not None:
-            self.flight_log.event(self.t_s, "failsafe", text=f"GCS lost: {mode.px4_name}")
-        self.status(
-            mavlink2.MAV_SEVERITY_CRITICAL,
-            f"failsafe: GCS link lost {silence:g} s, {mode.px4_name}"
-            + (f" refused: {refusal}" if refusal else ""),
-        )
