@@ -1,0 +1,143 @@
+"""The FCU's MAVLink services (fcu.services): who handles which message, and plugging one in.
+
+Every message type the FCU answers is claimed by exactly one service of a real FcuNode; a
+type cannot be claimed twice; and a new service, registered from outside the node, gets its
+message over a real loopback UdpLink through the node's own run loop.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fcu.fcu_node import FcuLinks, FcuNode
+from fcu.fcu_params import FcuParams
+from fcu.services.base import Registry
+from fcu.services.commands import CommandService
+from fcu.services.failsafes import FailsafeService
+from fcu.services.heartbeat import HeartbeatService
+from fcu.services.missions import MissionService
+from fcu.services.parameters import ParameterService
+from fcu.services.signing import SigningService
+from fcu.services.telemetry import TelemetryService
+from sim_bridge.common.geodesy import LocalTangentPlane
+from sim_bridge.wire.link import LOOPBACK, UdpLink, bind_udp
+
+DEADLINE_S = 2.0  # loopback delivers in microseconds: reached only when something is broken
+# What the FCU handled before its protocols became services, and who handles it now.
+HANDLED = {
+    "COMMAND_LONG": CommandService,
+    "COMMAND_INT": CommandService,
+    "MISSION_COUNT": MissionService,
+    "MISSION_ITEM_INT": MissionService,
+    "MISSION_ITEM": MissionService,
+    "MISSION_REQUEST_LIST": MissionService,
+    "MISSION_REQUEST_INT": MissionService,
+    "MISSION_REQUEST": MissionService,
+    "MISSION_ACK": MissionService,
+    "MISSION_CLEAR_ALL": MissionService,
+    "MISSION_SET_CURRENT": MissionService,
+    "PARAM_REQUEST_LIST": ParameterService,
+    "PARAM_REQUEST_READ": ParameterService,
+    "PARAM_SET": ParameterService,
+    "SETUP_SIGNING": SigningService,
+}
+
+
+def _link(name: str, remote: tuple[str, int] | None = None, system: int = 1) -> UdpLink:
+    sock = bind_udp(LOOPBACK, 0, name)
+    component = 1 if system == 1 else 190
+    return UdpLink(name, sock, remote=remote, source_system=system, source_component=component)
+
+
+@pytest.fixture
+def node():
+    links = FcuLinks(_link("hil"), _link("gcs"), _link("api"))
+    try:
+        yield FcuNode(
+            links, system_id=1, rate_hz=400.0, fcu_params=FcuParams(), ltp=LocalTangentPlane()
+        )
+    finally:
+        for link in links.all():
+            link.close()
+
+
+def test_every_message_handled_before_is_claimed_by_exactly_one_service(node: FcuNode) -> None:
+    claims = Counter(kind for service in node.services.services for kind in service.messages)
+    assert {kind: n for kind, n in claims.items() if n != 1} == {}
+    assert set(claims) == set(HANDLED)
+    for kind, cls in HANDLED.items():
+        assert type(node.services.handlers[kind]) is cls, kind
+
+
+def test_the_services_and_their_duty_order(node: FcuNode) -> None:
+    """Heartbeat first, then SYS_STATUS and the streams, MISSION_CURRENT, the signing report,
+    the failsafes: the order of the housekeeping the node did itself before."""
+    assert [type(s) for s in node.services.services] == [
+        HeartbeatService,
+        TelemetryService,
+        MissionService,
+        SigningService,
+        FailsafeService,
+        CommandService,
+        ParameterService,
+    ]
+
+
+class _Probe:
+    """A tiny service: counts what it is handed and its ticks."""
+
+    def __init__(self, messages: frozenset[str]) -> None:
+        self.messages = messages
+        self.handled: list[tuple[str, mavlink2.MAVLink_message]] = []
+        self.ticks = 0
+
+    def handle(self, link: UdpLink, msg: mavlink2.MAVLink_message, now_s: float) -> None:
+        del now_s
+        self.handled.append((link.name, msg))
+
+    def tick(self, now_s: float) -> None:
+        del now_s
+        self.ticks += 1
+
+
+def test_no_two_services_claim_one_message_type(node: FcuNode) -> None:
+    with pytest.raises(ValueError, match="COMMAND_LONG by CommandService"):
+        node.register(_Probe(frozenset({"DEBUG_VECT", "COMMAND_LONG"})))
+    assert "DEBUG_VECT" not in node.services.handlers
+    with pytest.raises(ValueError, match="PARAM_SET"):
+        Registry([_Probe(frozenset({"PARAM_SET"})), _Probe(frozenset({"PARAM_SET"}))])
+
+
+def _setpoint(target_system: int) -> mavlink2.MAVLink_set_position_target_local_ned_message:
+    return mavlink2.MAVLink_set_position_target_local_ned_message(
+        0, target_system, 1, mavlink2.MAV_FRAME_LOCAL_NED, 0x0DF8, 1.0, 2.0, -3.0,
+        0, 0, 0, 0, 0, 0, 0, 0,
+    )  # fmt: skip
+
+
+def test_a_new_service_plugs_in_without_touching_the_node(node: FcuNode) -> None:
+    """A service for a type no one handles, registered from outside, is handed that message
+    when a ground station sends it over loopback, through the node's own run loop; one
+    addressed to another vehicle is not handed to it."""
+    probe = _Probe(frozenset({"SET_POSITION_TARGET_LOCAL_NED"}))
+    node.register(probe)
+    ground = _link("ground", (LOOPBACK, node.links.gcs.local_port), system=255)
+    try:
+        ground.send(_setpoint(target_system=7))  # not ours
+        ground.send(_setpoint(target_system=1))
+        deadline = time.monotonic() + DEADLINE_S
+        node.run(lambda: bool(probe.handled and probe.ticks) or time.monotonic() > deadline)
+    finally:
+        ground.close()
+    assert len(probe.handled) == 1, probe.handled
+    link_name, msg = probe.handled[0]
+    assert link_name == "gcs"
+    assert msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
+    assert (msg.target_system, msg.x, msg.y, msg.z) == (1, 1.0, 2.0, -3.0)
+    assert (msg.get_srcSystem(), msg.get_srcComponent()) == (255, 190)
+    assert probe.ticks >= 1
+    assert node.counters.handler_errors == 0
