@@ -283,7 +283,8 @@ class LogFile:
         self, topics: set[str] | None, start: int | None, end: int | None
     ) -> Iterator[LogMessage]:
         with self.path.open("rb") as stream:
-            reader = SeekingReader(stream, record_size_limit=1 << 32)
+            # chunk CRCs checked: a damaged chunk is named, not decoded into garbage messages
+            reader = SeekingReader(stream, validate_crcs=True, record_size_limit=1 << 32)
             try:
                 for _schema, channel, message in reader.iter_messages(
                     topics=None if topics is None else sorted(topics),
@@ -412,7 +413,7 @@ def decode_json(data: bytes) -> Any:
     try:
         return orjson.loads(data)
     except orjson.JSONDecodeError as exc:
-        raise LogError(f"a JSON message does not parse ({exc})") from exc
+        raise LogError(f"a JSON message does not parse: the log is damaged there ({exc})") from exc
 
 
 def raw_frame_payload(data: bytes) -> bytes:

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
+from mcap.reader import SeekingReader
 from sitl_harness import HOP_PLAN, SitlPorts
 
 from logs.reader import open_log
@@ -222,10 +223,18 @@ def test_a_signal_stops_fly_with_its_children_gone_and_the_log_complete(
 
 
 def damage_a_chunk(source: Path, target: Path) -> None:
-    """A copy of ``source`` with bytes in the middle of the file (inside a compressed chunk)
-    overwritten: the summary stays intact, the chunk no longer decompresses."""
+    """A copy of ``source`` with 64 bytes in the middle of its middle chunk's compressed
+    records zeroed: the summary stays intact, that chunk no longer decompresses (or fails its
+    CRC)."""
+    with source.open("rb") as stream:
+        summary = SeekingReader(stream).get_summary()
+    assert summary is not None and summary.chunk_indexes, f"{source.name} has no chunk index"
+    chunk = summary.chunk_indexes[len(summary.chunk_indexes) // 2]
+    # the chunk record: opcode and length (9 bytes), then its header fields (start and end
+    # time, uncompressed size and CRC: 28 bytes, the compression string, the records' length)
+    records_at = chunk.chunk_start_offset + 9 + 28 + 4 + len(chunk.compression) + 8
+    middle = records_at + chunk.compressed_size // 2
     data = bytearray(source.read_bytes())
-    middle = len(data) // 2
     data[middle : middle + 64] = bytes(64)
     target.write_bytes(bytes(data))
 
