@@ -51,7 +51,9 @@ def source_roots() -> tuple[str, ...]:
     packages, site-packages and the standard library (:func:`logs.foxglove_schemas.source_file`)."""
     installed = sysconfig.get_paths()
     folders = [installed[key] for key in ("purelib", "platlib", "stdlib", "platstdlib")]
-    return (str(Path(__file__).absolute().parents[1]), *folders)
+    # the folder above this module's top package, however deep the module sits in it
+    project = Path(__file__).absolute().parents[__name__.count(".")]
+    return (str(project), *folders)
 
 
 def _pose_ned(

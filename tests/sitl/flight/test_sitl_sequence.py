@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import itertools
 import re
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterable
@@ -29,6 +27,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import GroundStation, SitlPorts, running_sitl
+from test_gcs_cli import gcs as mars_gcs
 
 from logs.reader import open_log, raw_frame_payload
 from sim_bridge.wire.signing import write_key_file
@@ -160,16 +159,7 @@ def loss_figures(lines: Iterable[str]) -> list[float]:
 
 def test_monitor_reports_no_loss_on_an_idle_run() -> None:
     with running_sitl(speed="1") as sitl:
-        cmd = [
-            sys.executable,
-            "-m",
-            "gcs",
-            f"--connect=udpin:127.0.0.1:{sitl.ports.gcs_remote}",
-            "--timeout=20",
-            "monitor",
-            "--duration=2",
-        ]
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=60.0)
+        done = mars_gcs(sitl, "monitor", "--duration=2")
     assert done.returncode == 0, (done.stdout, done.stderr)
     figures = loss_figures(done.stdout.splitlines())
     assert len(figures) >= 3 and set(figures) == {0.0}, done.stdout[-600:]
