@@ -26,7 +26,10 @@ from threadpoolctl import threadpool_info
 
 def numpy_simd_found() -> list[str]:
     """The SIMD dispatch targets numpy uses here (what ``numpy.show_runtime()`` calls found)."""
-    from numpy._core import _multiarray_umath as umath
+    try:
+        from numpy._core import _multiarray_umath as umath  # numpy 2
+    except ImportError:
+        from numpy.core import _multiarray_umath as umath  # numpy 1.26
 
     features = umath.__cpu_features__
     return [name for name in umath.__cpu_dispatch__ if features.get(name)]
