@@ -60,6 +60,14 @@ REPORT_TOPICS = (TOPIC_TRUTH, TOPIC_REF, TOPIC_XY, TOPIC_Z, TOPIC_YAW)
 
 Record = dict[str, Any]
 
+# Lift-off: the first step flown with the vehicle this far above the altitude it rested at on
+# the pad (the simulated ground holds a resting vehicle exactly there, so 1 cm is clear of it
+# and reached within a few milliseconds of the skids leaving the ground).
+LIFTOFF_CLEARANCE_M = 0.01
+# The lift-off figure covers this long after lift-off: in a side wind the vehicle, which could
+# not tilt on its skids, drifts downwind and returns within about two seconds.
+LIFTOFF_WINDOW_S = 5.0
+
 
 @dataclass(frozen=True, slots=True)
 class FlightFigures:
@@ -75,6 +83,10 @@ class FlightFigures:
     start_time_s: float
     dt_s: float
     skipped_steps: int
+    # the largest horizontal error (truth vs reference) within LIFTOFF_WINDOW_S of lift-off;
+    # None when the flight did not start from rest on the pad (truth logged before the first
+    # reference) or never left it
+    liftoff_max_error_xy_m: float | None = None
 
     @property
     def steps(self) -> int:
@@ -181,11 +193,17 @@ def flight_figures(log: LogFile | str | os.PathLike[str]) -> FlightFigures:
     last: int | None = None
     spacing: int | None = None  # the smallest gap between used steps, ns
     skipped = 0
+    pad_alt_m: float | None = None  # the truth's altitude at rest before the first reference
+    liftoff: int | None = None  # log_time of lift-off
+    liftoff_error_m = 0.0
+    window_ns = round(LIFTOFF_WINDOW_S * NS_PER_S)
     for log_time, records in _instants(log):
         ref = records.get(TOPIC_REF)
-        if ref is None:
-            continue  # truth while on the pad or after landing: no reference flown
         truth = records.get(TOPIC_TRUTH)
+        if ref is None:
+            if first is None and truth is not None:
+                pad_alt_m = _numbers(truth, TOPIC_TRUTH, "pos_enu_m", 3, log_time)[2]
+            continue  # truth while on the pad or after landing: no reference flown
         xy, z, yaw = records.get(TOPIC_XY), records.get(TOPIC_Z), records.get(TOPIC_YAW)
         if truth is None or xy is None or z is None or yaw is None:
             skipped += 1
@@ -195,8 +213,14 @@ def flight_figures(log: LogFile | str | os.PathLike[str]) -> FlightFigures:
         first = log_time if first is None else first
         last = log_time
         pos = _numbers(truth, TOPIC_TRUTH, "pos_enu_m", 3, log_time)
-        if not tracking.add_error(pos, _numbers(ref, TOPIC_REF, "pos_enu_m", 3, log_time)):
+        ref_pos = _numbers(ref, TOPIC_REF, "pos_enu_m", 3, log_time)
+        if not tracking.add_error(pos, ref_pos):
             break  # lost, as the runner stops there
+        if liftoff is None and pad_alt_m is not None and pos[2] - pad_alt_m > LIFTOFF_CLEARANCE_M:
+            liftoff = log_time
+        if liftoff is not None and log_time - liftoff <= window_ns:
+            error_xy = math.hypot(pos[0] - ref_pos[0], pos[1] - ref_pos[1])
+            liftoff_error_m = max(liftoff_error_m, error_xy)
         dist_xy = _numbers(xy, TOPIC_XY, "disturbance_mps2", 2, log_time)
         dist_z = _number(z, TOPIC_Z, "disturbance_mps2", log_time)
         estimate = (dist_xy[0], dist_xy[1], dist_z)
@@ -224,4 +248,5 @@ def flight_figures(log: LogFile | str | os.PathLike[str]) -> FlightFigures:
         start_time_s=sim_time_s(first),
         dt_s=dt_s,
         skipped_steps=skipped,
+        liftoff_max_error_xy_m=liftoff_error_m if liftoff is not None else None,
     )

@@ -13,7 +13,7 @@ import math
 from pathlib import Path
 
 from gcs.fly import FlightOutcome
-from logs.flight_report import flight_figures
+from logs.flight_report import LIFTOFF_WINDOW_S, flight_figures
 from logs.plot import plot_flight
 from logs.reader import LogError, open_log
 
@@ -42,6 +42,7 @@ def fly_report(
     if figures is not None:
         report.update(dataclasses.asdict(figures.tracking))
         report["sim_time_s"] = figures.flown_time_s
+        report["liftoff_max_error_m"] = figures.liftoff_max_error_xy_m
     report.update(
         {
             "wall_time_s": wall_time_s,
@@ -97,6 +98,8 @@ def format_fly_report(report: dict[str, object]) -> str:
             f"  RMSE 3D           {mm('rmse_m')}   (truth vs the FCU reference, same step)",
             f"  RMSE xy / z       {mm('rmse_xy_m')} / {mm('rmse_z_m').strip()}",
             f"  max error         {mm('max_error_m')}",
+            f"  lift-off error    {mm('liftoff_max_error_m')}   (horizontal, first"
+            f" {LIFTOFF_WINDOW_S:g} s after lift-off)",
             f"  w_xy estimate err {pct('disturbance_estimate_rel_rmse')} of RMS true disturbance",
             f"  w_z estimate err  {pct('disturbance_estimate_rel_rmse_z')}",
             f"  saturated steps   {report['saturated_steps']:9d}",

@@ -138,6 +138,19 @@ def test_feso_tracks_the_default_mission_better_than_ladrc_and_pid(
     assert rmse["feso"] < rmse["pid"], rmse
 
 
+@pytest.mark.slow
+def test_the_report_measures_the_lift_off_in_the_side_wind(runs: dict[str, FlyRun]) -> None:
+    """The default mission lifts off from its pad into the S2 side wind: the report's lift-off
+    figure is the horizontal error of the first 5 s after lift-off. The wind moves every
+    vehicle off its reference there (more than a millimetre), and the figure, a part of the
+    flight, is never above the flight's own maximum error."""
+    for name, run in runs.items():
+        liftoff, worst = run.report.get("liftoff_max_error_m"), run.report.get("max_error_m")
+        assert isinstance(liftoff, float) and isinstance(worst, float), (name, run.report)
+        assert 0.001 < liftoff <= worst, f"{name}: lift-off {liftoff} m, max error {worst} m"
+        assert "lift-off error" in run.stdout, run.stdout[-800:]
+
+
 def test_an_invalid_mission_is_refused_before_anything_starts(tmp_path: Path) -> None:
     bad = tmp_path / "bad.waypoints"
     bad.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t18.4\t77.4\t0\t1\n1\t0\t3\t16\t0\n")

@@ -73,6 +73,8 @@ def test_simulate_log_gives_back_the_report_figures(
     for name in FIGURE_FIELDS:
         assert getattr(got.tracking, name) == getattr(report, name), name
     assert got.skipped_steps == 0
+    # the in-process flight starts airborne and trimmed: there is no lift-off to measure
+    assert got.liftoff_max_error_xy_m is None
     assert got.flown_time_s == pytest.approx(report.sim_time_s, abs=1e-9)
     assert got.dt_s == 1.0 / RATE_HZ and got.start_time_s == 0.0
     # the cases exercise every figure
