@@ -29,6 +29,11 @@ from sim_bridge.environment.gusts import GustModel, WindSample
 from sim_bridge.plant.actuators import ActuatorCommands, clamp_commands
 from sim_bridge.plant.dynamics import CoaxialPlant, trimmed_hover
 from sim_bridge.plant.vehicle import VehicleParams
+from sim_bridge.sensors.measurement_noise import (
+    MeasurementNoise,
+    MeasurementNoiseParams,
+    latency_steps,
+)
 from sim_bridge.sensors.navigation import ROBUST_BANDWIDTH_RAD_S, NavigationError
 from sim_bridge.sim_core import USEC_PER_S
 from sim_bridge.wire.truth_record import TruthSample
@@ -53,6 +58,13 @@ class SimulationConfig:
     mass_scale: float = 1.0  # true mass / nominal mass (the controller keeps the nominal)
     damping_scale: float = 1.0  # true / nominal roll, pitch and yaw rate damping
     nav_sigma_m: float = 0.0  # smooth navigation error per axis (not with ``robust``)
+    # measurement noise of the fix on top of the navigation error
+    # (sim_bridge.sensors.measurement_noise); the defaults are an instant, noise-free fix every
+    # step and leave the flight unchanged bit for bit
+    nav_pos_noise_sigma_m: float = 0.0  # white position noise per axis and fix
+    nav_vel_noise_sigma_mps: float = 0.0  # white velocity noise per axis and fix
+    nav_fix_rate_hz: float | None = None  # fixes per second, held between; None: every step
+    nav_latency_s: float = 0.0  # the fix is of the state this long ago (whole steps)
 
     def __post_init__(self) -> None:
         if self.robust and self.nav_sigma_m != 0.0:
@@ -63,6 +75,18 @@ class SimulationConfig:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
         if self.mass_scale == 0.0:
             raise ValueError("mass_scale must be > 0")
+        self.measurement_noise()  # validates the noise fields
+        if self.nav_latency_s > 0.0 and self.rate_hz > 0.0:
+            latency_steps(self.nav_latency_s, 1.0 / self.rate_hz)  # whole steps or ValueError
+
+    def measurement_noise(self) -> MeasurementNoiseParams:
+        """The measurement-noise settings of the ``nav_*_noise`` / ``nav_fix`` fields."""
+        return MeasurementNoiseParams(
+            pos_sigma_m=self.nav_pos_noise_sigma_m,
+            vel_sigma_mps=self.nav_vel_noise_sigma_mps,
+            update_rate_hz=self.nav_fix_rate_hz,
+            latency_s=self.nav_latency_s,
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -181,7 +205,8 @@ def simulate(
     plant_params = robust_plant(nominal) if config.robust else nominal
     plant_params = model_error_plant(plant_params, config.mass_scale, config.damping_scale)
     gains = noisy_navigation_gains(FlatGains()) if config.robust else FlatGains()
-    rng_gusts, rng_nav = np.random.default_rng(config.seed).spawn(2)
+    # a third child leaves the first two as they were: flights without the noise are unchanged
+    rng_gusts, rng_nav, rng_fix = np.random.default_rng(config.seed).spawn(3)
     controller = make_controller(config.controller, nominal, dt, gains)
     if flight_log is not None and hasattr(controller, "tracing"):
         controller.tracing = True
@@ -193,6 +218,8 @@ def simulate(
         plant_params, trimmed_hover(plant_params, ref0.pos_enu_m, ref0.yaw_rad, wind0)
     )
     navigation = _navigation(config, dt, rng_nav)
+    fix_noise = MeasurementNoise(config.measurement_noise(), dt, rng_fix)
+    noisy_fix = not fix_noise.is_identity
 
     tracking = TrackingAccumulator()
     ctrl_s = 0.0
@@ -202,6 +229,8 @@ def simulate(
         t = k * dt
         wind = gusts.wind_at(t, truth.pos_enu_m)
         nav = navigation.measure(t, truth)
+        if noisy_fix:
+            nav = fix_noise.measure(nav)
         ref = config.trajectory.reference_at(t)
         c0 = time.perf_counter()
         out = controller.update(t, nav, ref)
