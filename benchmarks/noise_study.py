@@ -22,8 +22,8 @@ per-step |Δu2|, |Δu3| over the flight, rad/s²), and whether the flight diverg
 
 writes ``DIR/noise_study.md`` (the table) and ``DIR/noise_study.png`` (RMSE against the white
 position noise per controller, log-log) and prints the table and the wall time. The full
-study (132 flights, 5 400 s of flight) takes about 2 minutes of wall time with 2 workers on 2
-cores (110 s measured); --quick takes a few seconds.
+study (132 flights, at most 7 200 s of flight: a diverged one stops early) takes about 2
+minutes of wall time with 2 workers on 2 cores (110 s measured); --quick a few seconds.
 """
 
 from __future__ import annotations
