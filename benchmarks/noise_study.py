@@ -184,13 +184,7 @@ def fly(flight: Flight) -> FlightResult:
         nav_latency_s=case.latency_s,
     )
     settled = _SettledError(trajectory, 1.0 / RATE_HZ)
-    wall0 = time.perf_counter()
-    try:
-        report = simulate(config, on_step=settled)
-    except OverflowError:
-        # a controller driven unstable by the noise can overflow a float (its disturbance
-        # estimate squared) before the truth is 50 m off: that flight diverged
-        return FlightResult(flight, math.inf, math.inf, math.inf, True, time.perf_counter() - wall0)
+    report = simulate(config, on_step=settled)
     figures = settled.tracking.figures()
     diverged = report.diverged or figures.diverged
     return FlightResult(

@@ -122,9 +122,17 @@ class TrackingAccumulator:
         w = true_enu_mps2
         # ``** 2`` and not ``x * x``: the runner's figures were computed so, and must stay
         # bit-identical (pow and multiplication may round differently in the last bit)
-        self._sq_dist_err_xy += (w_hat[0] - w[0]) ** 2 + (w_hat[1] - w[1]) ** 2
+        # a float's ``** 2`` raises OverflowError where ``x * x`` gives inf: an estimate that
+        # ran away (an observer driven unstable) is an infinite error, not a crash
+        try:
+            self._sq_dist_err_xy += (w_hat[0] - w[0]) ** 2 + (w_hat[1] - w[1]) ** 2
+        except OverflowError:
+            self._sq_dist_err_xy = math.inf
         self._sq_dist_xy += w[0] * w[0] + w[1] * w[1]
-        self._sq_dist_err_z += (w_hat[2] - w[2]) ** 2
+        try:
+            self._sq_dist_err_z += (w_hat[2] - w[2]) ** 2
+        except OverflowError:
+            self._sq_dist_err_z = math.inf
         self._sq_dist_z += w[2] * w[2]
 
     def add_controls(self, saturated: bool, u2_rad_s2: float, u3_rad_s2: float) -> None:

@@ -181,3 +181,16 @@ def test_accumulator_known_answers_and_divergence() -> None:
     f = acc.figures()
     assert f.diverged and f.max_error_m == math.inf and f.steps == 3
     assert f.rmse_xy_m == math.sqrt((25.0 + 2500.0) / 3)
+
+
+def test_a_runaway_disturbance_estimate_is_an_infinite_error_not_a_crash() -> None:
+    """An observer driven unstable (by navigation noise, say) can hand over an estimate whose
+    square overflows a float before the position is 50 m off: the figure is then infinite
+    (null in a report) and the flight goes on to its own end or divergence."""
+    acc = TrackingAccumulator()
+    assert acc.add_error((0.0, 0.0, 1.0), (0.0, 0.0, 1.0))
+    acc.add_disturbance((1e200, -1e200, 1e200), (1.0, 0.0, 0.5))
+    acc.add_disturbance((0.1, 0.0, 0.0), (1.0, 0.0, 0.5))
+    f = acc.figures()
+    assert f.disturbance_estimate_rel_rmse == math.inf
+    assert f.disturbance_estimate_rel_rmse_z == math.inf
