@@ -347,3 +347,15 @@ HOP_PLAN = {
     "geoFence": {"version": 2, "circles": [], "polygons": []},
     "rallyPoints": {"version": 2, "points": []},
 }  # fmt: skip
+
+
+def children_of(pid: int) -> dict[str, int]:
+    """The launcher's children by module (``sim_bridge``, ``fcu``), from /proc."""
+    found: dict[str, int] = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        for child in (task / "children").read_text().split():
+            argv = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
+            if b"-m" in argv:
+                found[argv[argv.index(b"-m") + 1].decode()] = int(child)
+    assert set(found) >= {"sim_bridge", "fcu"}, f"children of {pid}: {found}"
+    return found

@@ -42,6 +42,7 @@ from sitl_harness import (
     GroundStation,
     Sitl,
     SitlPorts,
+    children_of,
     mars_sitl_command,
     mission_item,
     running_sitl,
@@ -70,18 +71,6 @@ SIM_EXIT_WITHIN_S = 5.0  # SIM_STALL_MS (1 s) to the first stall, then the close
 LAUNCHER_EXIT_WITHIN_S = SURVIVOR_GRACE_S + 10.0  # grace, then stopping the survivor (its log)
 REFUSAL_WITHIN_S = 15.0  # "a few seconds": one Python start plus a bind, on a loaded machine
 LOITER_UP_M = 2.0
-
-
-def children_of(pid: int) -> dict[str, int]:
-    """The launcher's children by module (``sim_bridge``, ``fcu``), from /proc."""
-    found: dict[str, int] = {}
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        for child in (task / "children").read_text().split():
-            argv = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
-            if b"-m" in argv:
-                found[argv[argv.index(b"-m") + 1].decode()] = int(child)
-    assert set(found) >= {"sim_bridge", "fcu"}, f"children of {pid}: {found}"
-    return found
 
 
 def take_off_and_loiter(gcs: GroundStation, east_m: float = 0.0) -> None:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import SeekingReader
-from sitl_harness import HOP_PLAN, SitlPorts
+from sitl_harness import HOP_PLAN, SitlPorts, children_of
 
 from logs.reader import open_log
 from sim_bridge.wire.ports import free_udp_ports
@@ -154,12 +154,6 @@ class LineReader:
                 self._seen.wait(left)
 
 
-def children_of(pid: int) -> list[int]:
-    """Direct children of ``pid`` (Linux /proc)."""
-    path = Path(f"/proc/{pid}/task/{pid}/children")
-    return [int(each) for each in path.read_text().split()]
-
-
 def gone(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -188,7 +182,7 @@ def stop_in_flight(tmp: Path, sig: signal.Signals) -> StoppedFly:
     try:
         reader = LineReader(proc)
         reader.wait_for("airborne", AIRBORNE_TIMEOUT_S)
-        children = children_of(proc.pid)
+        children = sorted(children_of(proc.pid).values())  # the simulator and the FCU
         proc.send_signal(sig)
         try:
             _, err = proc.communicate(timeout=STOP_TIMEOUT_S)
@@ -196,8 +190,8 @@ def stop_in_flight(tmp: Path, sig: signal.Signals) -> StoppedFly:
             raise AssertionError(f"fly still ran {STOP_TIMEOUT_S:g} s after {sig.name}") from None
     finally:
         if proc.poll() is None:
-            for child in children_of(proc.pid):
-                os.kill(child, signal.SIGKILL)
+            for child in Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split():
+                os.kill(int(child), signal.SIGKILL)
             proc.kill()
             proc.wait(STOP_TIMEOUT_S)
     return StoppedFly(proc.returncode, err, announced_log("\n".join(reader.lines)), children)
