@@ -58,7 +58,7 @@ from fcu.telemetry.flight_log import FlightLog
 from fcu.telemetry.messages import TelemetrySnapshot, build_message
 from fcu.telemetry.streams import StreamScheduler
 from sim_bridge.common.geodesy import LocalTangentPlane
-from sim_bridge.common.state import VehicleState
+from sim_bridge.common.state import Vec3, VehicleState
 from sim_bridge.common.step_costs import TURN_AROUND, StepCosts
 from sim_bridge.plant.vehicle import VehicleParams
 from sim_bridge.wire import hil_codec
@@ -131,6 +131,7 @@ class FcuNode:
         self.gcs_watch = LinkWatch(fcu_params.gcs_timeout_s)
         self.sim_watch = LinkWatch(fcu_params.sim_timeout_s)
         self.nav: VehicleState | None = None
+        self.accel_frd_mps2: Vec3 | None = None  # the step's accelerometer sample (HIL_SENSOR)
         self.nav_out: NavigatorOutput | None = None
         self.last_output = LoopOutput(IDLE, None, False)
         self.time_usec = 0
@@ -402,6 +403,7 @@ class FcuNode:
                     )
             else:
                 self._pending_usec = msg.time_usec
+                self.accel_frd_mps2 = hil_codec.hil_sensor_accel(msg)
         elif kind not in _HIL_MESSAGES:
             self.router.learn(msg, self.links.hil)
             self._forward(self.links.hil, msg)
@@ -429,7 +431,7 @@ class FcuNode:
             t1 = clock()
             costs.add("navigator", t1 - t0)
             t0 = t1
-            out = self.loop.step(t_s, nav, nav_out.reference, armed)
+            out = self.loop.step(t_s, nav, nav_out.reference, armed, self.accel_frd_mps2)
         self.last_output = out
         t1 = clock()
         costs.add("controller", t1 - t0)

@@ -17,18 +17,22 @@ import numpy as np
 
 from fcu.control.control_types import Controller, ControlOutput
 from fcu.control.controllers import make_controller
+from fcu.control.flat_controller import FlatController
 from fcu.control.flat_gains import FlatGains, noisy_navigation_gains
 from fcu.control.loop import LoopOutput
 from fcu.control.mixer import mix
 from fcu.guidance.reference import FlatReference, Trajectory
 from fcu.telemetry.flight_log import FlightLog
-from sim_bridge.common.state import VehicleState
+from sim_bridge.common.frames import rates_frd_to_flu
+from sim_bridge.common.rigid_body import body_rates_flu_to_euler_rates
+from sim_bridge.common.state import Vec3, VehicleState
 from sim_bridge.common.tracking_metrics import TrackingAccumulator
 from sim_bridge.environment.gust_profile import GustProfile
 from sim_bridge.environment.gusts import GustModel, WindSample
 from sim_bridge.plant.actuators import ActuatorCommands, clamp_commands
 from sim_bridge.plant.dynamics import CoaxialPlant, trimmed_hover
 from sim_bridge.plant.vehicle import VehicleParams
+from sim_bridge.sensors.imu import Imu
 from sim_bridge.sensors.measurement_noise import (
     MeasurementNoise,
     MeasurementNoiseParams,
@@ -36,6 +40,7 @@ from sim_bridge.sensors.measurement_noise import (
 )
 from sim_bridge.sensors.navigation import ROBUST_BANDWIDTH_RAD_S, NavigationError
 from sim_bridge.sim_core import USEC_PER_S
+from sim_bridge.sim_params import SimParams
 from sim_bridge.wire.truth_record import TruthSample
 
 # The robustness case of CONTROL.md §9.
@@ -65,6 +70,12 @@ class SimulationConfig:
     nav_vel_noise_sigma_mps: float = 0.0  # white velocity noise per axis and fix
     nav_fix_rate_hz: float | None = None  # fixes per second, held between; None: every step
     nav_latency_s: float = 0.0  # the fix is of the state this long ago (whole steps)
+    # the IMU's white noise (sim_bridge.sensors.imu, at the simulator's SIM_ACC_RND and
+    # SIM_GYR_RND defaults) on the accelerometer the aided observers read and on the rates
+    imu_noise: bool = False
+    # the flat controllers' gains; None: the FlatGains defaults (noisy-navigation setting
+    # in the robust case)
+    flat_gains: FlatGains | None = None
 
     def __post_init__(self) -> None:
         if self.robust and self.nav_sigma_m != 0.0:
@@ -149,6 +160,12 @@ def model_error_plant(
     )
 
 
+def with_gyro_rates(nav: VehicleState, gyro_frd_rad_s: Vec3) -> VehicleState:
+    """``nav`` with its Euler rates from the gyro's body rates (what the FCU's rates are)."""
+    rates = body_rates_flu_to_euler_rates(nav.euler_rad, rates_frd_to_flu(gyro_frd_rad_s))
+    return VehicleState(nav.time_s, nav.pos_enu_m, nav.vel_enu_mps, nav.euler_rad, rates)
+
+
 def _navigation(config: SimulationConfig, dt: float, rng: np.random.Generator) -> NavigationError:
     if config.robust:
         return NavigationError.robust_case(dt, rng)
@@ -204,9 +221,11 @@ def simulate(
     nominal = VehicleParams()
     plant_params = robust_plant(nominal) if config.robust else nominal
     plant_params = model_error_plant(plant_params, config.mass_scale, config.damping_scale)
-    gains = noisy_navigation_gains(FlatGains()) if config.robust else FlatGains()
+    gains = config.flat_gains
+    if gains is None:
+        gains = noisy_navigation_gains(FlatGains()) if config.robust else FlatGains()
     # a third child leaves the first two as they were: flights without the noise are unchanged
-    rng_gusts, rng_nav, rng_fix = np.random.default_rng(config.seed).spawn(3)
+    rng_gusts, rng_nav, rng_fix, rng_imu = np.random.default_rng(config.seed).spawn(4)
     controller = make_controller(config.controller, nominal, dt, gains)
     if flight_log is not None and hasattr(controller, "tracing"):
         controller.tracing = True
@@ -220,6 +239,12 @@ def simulate(
     navigation = _navigation(config, dt, rng_nav)
     fix_noise = MeasurementNoise(config.measurement_noise(), dt, rng_fix)
     noisy_fix = not fix_noise.is_identity
+    imu = Imu(
+        SimParams() if config.imu_noise else SimParams(accel_noise_mps2=0.0, gyro_noise_rad_s=0.0),
+        rng_imu,
+        gravity_mps2=plant_params.gravity_mps2,
+    )
+    reads_imu = isinstance(controller, FlatController) and controller.gains.aided
 
     tracking = TrackingAccumulator()
     ctrl_s = 0.0
@@ -232,8 +257,14 @@ def simulate(
         if noisy_fix:
             nav = fix_noise.measure(nav)
         ref = config.trajectory.reference_at(t)
+        accel = None
+        if reads_imu or config.imu_noise:
+            sample = imu.measure(truth, plant.last_acc_enu_mps2, round(k * dt * USEC_PER_S))
+            accel = sample.accel_frd_mps2
+            if config.imu_noise:
+                nav = with_gyro_rates(nav, sample.gyro_frd_rad_s)
         c0 = time.perf_counter()
-        out = controller.update(t, nav, ref)
+        out = controller.update(t, nav, ref, accel)
         ctrl_s += time.perf_counter() - c0
         commands = mix(out.inputs, nav.euler_rad, nav.euler_rate_rad_s, nominal).commands
 

@@ -41,4 +41,13 @@ class Controller(Protocol):
 
     name: str
 
-    def update(self, t_s: float, nav: VehicleState, ref: FlatReference) -> ControlOutput: ...
+    def update(
+        self,
+        t_s: float,
+        nav: VehicleState,
+        ref: FlatReference,
+        accel_frd_mps2: Vec3 | None = None,
+    ) -> ControlOutput:
+        """One step at simulated time ``t_s`` on the navigation solution ``nav``, with this
+        step's accelerometer sample (specific force, body FRD) when there is one."""
+        ...

@@ -13,20 +13,22 @@ from dataclasses import dataclass
 
 from fcu.control.backstepping import chain_gains, second_order_gains
 from fcu.control.control_types import ControlOutput, ModelInputs
+from fcu.control.flat_estimators import make_estimator
 from fcu.control.flat_gains import FlatGains
 from fcu.control.flatness import (
     euler_accel_to_tau,
     flat_attitude,
     horizontal_acceleration,
+    horizontal_jerk,
     known_snap,
     rotate_m,
     tau_to_euler_accel,
 )
-from fcu.control.observer import ExtendedStateObserver, design_observer
 from fcu.control.thrust_prefilter import ThrustPrefilter
 from fcu.guidance.reference import FlatReference
 from sim_bridge.common.fast_init import fast_init
-from sim_bridge.common.state import VehicleState
+from sim_bridge.common.frames import enu_acceleration_mps2
+from sim_bridge.common.state import Vec3, VehicleState
 from sim_bridge.plant.vehicle import VehicleParams
 
 SLIDING_DELTA = 1e-6  # regularisation of sig(w) in the sliding term (CONTROL.md §4)
@@ -58,8 +60,9 @@ class ChannelLaw:
 
 
 def backstepping_laws(gains: FlatGains) -> tuple[ChannelLaw, ChannelLaw, ChannelLaw]:
-    """(xy, z, yaw) laws of the FESO controller: (12) with corrected k3, and §6."""
-    chain = chain_gains(gains.xy_c1, gains.xy_c2, gains.xy_c3, gains.xy_k5)
+    """(xy, z, yaw) laws of the FESO controller: (12) with corrected k3, and §6, with every
+    c_i and k5 of a channel equal to its control bandwidth (:class:`FlatGains`)."""
+    chain = chain_gains(*gains.xy_backstepping)
     xy = ChannelLaw(chain.e_gains, chain.T[3], gains.xy_ks, gains.sliding_power)
 
     def second(c1: float, k5: float, ks: float) -> ChannelLaw:
@@ -67,26 +70,35 @@ def backstepping_laws(gains: FlatGains) -> tuple[ChannelLaw, ChannelLaw, Channel
         # u = a v1 + b v2 with v1 = e1, v2 = c1 e1 + e2
         return ChannelLaw((a + b * c1, b), (c1, 1.0), ks, gains.sliding_power)
 
+    wz, wyaw = gains.z_control_rad_s, gains.yaw_control_rad_s
     return (
         xy,
-        second(gains.z_c1, gains.z_k5, gains.z_ks),
-        second(gains.yaw_c1, gains.yaw_k5, gains.yaw_ks),
+        second(wz, wz, gains.z_ks),
+        second(wyaw, wyaw, gains.yaw_ks),
     )
 
 
 def ladrc_laws(gains: FlatGains) -> tuple[ChannelLaw, ChannelLaw, ChannelLaw]:
-    """(xy, z, yaw) laws of the LADRC baseline: K from (s + omega_c)^n, no sliding term."""
+    """(xy, z, yaw) laws of the LADRC baseline: the FESO's linear part, no sliding term.
 
-    def bandwidth_law(order: int, wc: float) -> ChannelLaw:
-        # coefficients of (s + wc)^order, lowest power first, are K_1..K_order
-        K = tuple(math.comb(order, i) * wc ** (order - i) for i in range(order))
-        return ChannelLaw(K, (0.0,) * order, 0.0, gains.sliding_power)
-
-    return (
-        bandwidth_law(4, gains.ladrc_xy_rad_s),
-        bandwidth_law(2, gains.ladrc_z_rad_s),
-        bandwidth_law(2, gains.ladrc_yaw_rad_s),
+    The gains on the errors are exactly those of :func:`backstepping_laws` (the same
+    closed-loop poles), so LADRC and FESO differ only in the finite-time terms: the sliding
+    term of the law and the fractional injection of the observers.
+    """
+    linear = tuple(
+        ChannelLaw(law.e_gains, (0.0,) * len(law.e_gains), 0.0, law.sliding_power)
+        for law in backstepping_laws(gains)
     )
+    return linear[0], linear[1], linear[2]
+
+
+def _limited(x: float, y: float, limit: float) -> tuple[float, float]:
+    """(x, y) scaled down to the length ``limit`` if longer (the direction is kept)."""
+    norm = math.hypot(x, y)
+    if norm <= limit:
+        return x, y
+    scale = limit / norm
+    return x * scale, y * scale
 
 
 def _clamp(value: float, limit_low: float, limit_high: float) -> tuple[float, bool]:
@@ -138,22 +150,8 @@ class FlatController:
             backstepping_laws(gains) if fractional else ladrc_laws(gains)
         )
 
-        def observer(order: int, bandwidth: float) -> ExtendedStateObserver:
-            design = design_observer(
-                order,
-                bandwidth,
-                dt_s,
-                alpha=gains.eso_alpha,
-                error_ref_m=gains.eso_err_ref_m,
-                delta_min=gains.eso_delta_min_m,
-                fractional=fractional,
-            )
-            return ExtendedStateObserver(design)
-
-        self.obs_x = observer(5, gains.eso_xy_rad_s)
-        self.obs_y = observer(5, gains.eso_xy_rad_s)
-        self.obs_z = observer(3, gains.eso_z_rad_s)
-        self.obs_yaw = observer(3, gains.eso_yaw_rad_s)
+        self.estimator = make_estimator(gains, dt_s, fractional=fractional)
+        self._pos_err_max_m, self._vel_err_max_mps = gains.xy_error_limits(vehicle.gravity_mps2)
         self.prefilter = ThrustPrefilter(gains.prefilter_rad_s, dt_s, vehicle.gravity_mps2)
         self._feedforward = gains.feedforward >= 0.5
         self._started = False
@@ -161,17 +159,25 @@ class FlatController:
         self.rejected_inputs = 0
         self.tracing = False  # set by a logging caller: then ``trace`` is filled every step
         self.trace: FlatTrace | None = None
+        # the channels' estimates of the last step (x, y: p..w''; z, yaw: value, rate, w)
+        self.channel_estimates: tuple[tuple[float, ...], ...] | None = None
 
     def _start(self, nav: VehicleState) -> None:
-        (x, y, z), (vx, vy, vz) = nav.pos_enu_m, nav.vel_enu_mps
-        self.obs_x.reset([x, vx, 0.0, 0.0, 0.0])
-        self.obs_y.reset([y, vy, 0.0, 0.0, 0.0])
-        self.obs_z.reset([z, vz, 0.0])
-        self.obs_yaw.reset([nav.euler_rad[2], nav.euler_rate_rad_s[2], 0.0])
+        self.estimator.start(nav)
         self._started = True
 
-    def update(self, t_s: float, nav: VehicleState, ref: FlatReference) -> ControlOutput:
-        """One control step at simulated time ``t_s`` (the controller keeps no other clock)."""
+    def update(
+        self,
+        t_s: float,
+        nav: VehicleState,
+        ref: FlatReference,
+        accel_frd_mps2: Vec3 | None = None,
+    ) -> ControlOutput:
+        """One control step at simulated time ``t_s`` (the controller keeps no other clock).
+
+        ``accel_frd_mps2`` is this step's accelerometer sample (specific force, body FRD), used
+        by the aided estimator; None: no sample this step.
+        """
         if not all(map(math.isfinite, (*nav.pos_enu_m, *nav.euler_rad, *nav.euler_rate_rad_s))):
             self.rejected_inputs += 1
             if self._last_output is not None:
@@ -183,9 +189,13 @@ class FlatController:
         g = veh.gravity_mps2
         phi, theta, psi = nav.euler_rad
         dphi, dtheta, dpsi = nav.euler_rate_rad_s
+        est = self.estimator
+        acc = None
+        if accel_frd_mps2 is not None and all(map(math.isfinite, accel_frd_mps2)):
+            acc = enu_acceleration_mps2(nav.euler_rad, accel_frd_mps2, g)
 
         # yaw channel: psi'' = u4 + w_psi
-        q = self.obs_yaw.correct(psi)
+        q = est.yaw(nav)
         u4 = (
             self.law_yaw((ref.yaw_rad - q[0], ref.yaw_rate_rad_s - q[1]))
             - q[2]
@@ -193,11 +203,11 @@ class FlatController:
         )
         lim = veh.ang_acc_max_yaw_rad_s2
         u4, sat4 = _clamp(u4, -lim, lim)
-        self.obs_yaw.predict(u4)
+        est.yaw_applied(u4)
         ddpsi = u4 + q[2]
 
         # z channel: z'' = tau_z + w_z, thrust through the prefilter
-        qz = self.obs_z.correct(nav.pos_enu_m[2])
+        qz = est.z(nav, acc, self.prefilter.thrust - g)
         tau_z = (
             self.law_z((ref.pos_enu_m[2] - qz[0], ref.vel_enu_mps[2] - qz[1]))
             - qz[2]
@@ -212,7 +222,7 @@ class FlatController:
         # the demand is limited before the prefilter, so its output alone never shows it
         sat1 = sat_cmd or sat_out
         thrust = max(u1 * tilt, THRUST_FLOOR_MPS2)  # what the rotors really give, vertically
-        self.obs_z.predict(thrust - g)
+        est.z_applied(thrust - g)
         pre.advance(thrust_cmd)
 
         # xy channel: p'''' = T M(psi) tau + d_known + w''
@@ -221,8 +231,9 @@ class FlatController:
             dk = known_snap(att, psi, dpsi, ddpsi, thrust, thrust_dot, thrust_ddot)
         else:
             dk = (0.0, 0.0)
-        px = self.obs_x.correct(nav.pos_enu_m[0])
-        py = self.obs_y.correct(nav.pos_enu_m[1])
+        f_xy = horizontal_acceleration(att, psi, thrust)
+        f_dot_xy = horizontal_jerk(att, psi, dpsi, thrust, thrust_dot)
+        px, py = est.xy(nav, acc, f_xy, f_dot_xy)
         r0, r1, r2, r3, r4 = (
             ref.pos_enu_m,
             ref.vel_enu_mps,
@@ -231,18 +242,10 @@ class FlatController:
             ref.snap_enu_mps4,
         )
         law = self.law_xy
-        vx = (
-            law((r0[0] - px[0], r1[0] - px[1], r2[0] - px[2], r3[0] - px[3]))
-            - px[4]
-            + r4[0]
-            - dk[0]
-        )
-        vy = (
-            law((r0[1] - py[0], r1[1] - py[1], r2[1] - py[2], r3[1] - py[3]))
-            - py[4]
-            + r4[1]
-            - dk[1]
-        )
+        ex, ey = _limited(r0[0] - px[0], r0[1] - py[0], self._pos_err_max_m)
+        evx, evy = _limited(r1[0] - px[1], r1[1] - py[1], self._vel_err_max_mps)
+        vx = law((ex, evx, r2[0] - px[2], r3[0] - px[3])) - px[4] + r4[0] - dk[0]
+        vy = law((ey, evy, r2[1] - py[2], r3[1] - py[3])) - py[4] + r4[1] - dk[1]
         mvx, mvy = rotate_m(psi, vx, vy)
         phi_dd, theta_dd = tau_to_euler_accel(att, dphi, dtheta, mvx / thrust, mvy / thrust)
         lim = veh.ang_acc_max_rp_rad_s2
@@ -257,10 +260,9 @@ class FlatController:
             u3 - veh.damping_pitch_per_s * dtheta,
         )
         bx, by = rotate_m(psi, thrust * tau1, thrust * tau2)
-        self.obs_x.predict(bx + dk[0])
-        self.obs_y.predict(by + dk[1])
+        est.xy_applied((bx + dk[0], by + dk[1]), f_xy, f_dot_xy)
 
-        fx, fy = horizontal_acceleration(att, psi, thrust)
+        fx, fy = f_xy
         out = ControlOutput(
             ModelInputs(u1, u2, u3, u4),
             (sat1, sat2, sat3, sat4),
@@ -268,6 +270,7 @@ class FlatController:
         )
         self._last_output = out
         if self.tracing:
+            self.channel_estimates = (px, py, qz, q)
             self.trace = FlatTrace(
                 (r0[0] - px[0], r1[0] - px[1], r2[0] - px[2], r3[0] - px[3]),
                 (r0[1] - py[0], r1[1] - py[1], r2[1] - py[2], r3[1] - py[3]),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 from sim_bridge.common.params import param
@@ -29,45 +30,49 @@ class FlatGains:
         description="1: feed d_known forward (mode ff); 0: leave it to the observer (lumped)",
         integer=True,
     )
-    xy_c1: float = param(
-        2.0,
-        name="BS_XY_C1",
-        minimum=0.01,
-        maximum=50.0,
-        unit="1/s",
-        description="xy backstepping gain c1",
-    )
-    xy_c2: float = param(
-        2.0,
-        name="BS_XY_C2",
-        minimum=0.01,
-        maximum=50.0,
-        unit="1/s",
-        description="xy backstepping gain c2",
-    )
-    xy_c3: float = param(
-        2.0,
-        name="BS_XY_C3",
-        minimum=0.01,
-        maximum=50.0,
-        unit="1/s",
-        description="xy backstepping gain c3",
-    )
-    xy_k5: float = param(
-        2.0,
-        name="BS_XY_K5",
-        minimum=0.01,
-        maximum=50.0,
-        unit="1/s",
-        description="xy backstepping gain k5 (last step)",
-    )
-    xy_ks: float = param(
-        0.5,
-        name="BS_XY_KS",
+    observer_source: float = param(
+        1.0,
+        name="FLT_OBS_SRC",
         minimum=0.0,
-        maximum=50.0,
-        unit="m/s^4",
-        description="xy sliding-mode gain k_s",
+        maximum=1.0,
+        unit="enum",
+        description=(
+            "observers' measurements: 0 position only (the paper), 1 position, velocity,"
+            " attitude, rates and the accelerometer (aided)"
+        ),
+        integer=True,
+    )
+    xy_control_rad_s: float = param(
+        6.0,
+        name="FLT_XY_WC",
+        minimum=0.1,
+        maximum=30.0,
+        unit="rad/s",
+        description="xy control bandwidth: c1 = c2 = c3 = k5 (backstepping) and the LADRC poles",
+    )
+    z_control_rad_s: float = param(
+        2.0,
+        name="FLT_Z_WC",
+        minimum=0.1,
+        maximum=30.0,
+        unit="rad/s",
+        description="z control bandwidth: c1 = k5 (backstepping) and the LADRC poles",
+    )
+    yaw_control_rad_s: float = param(
+        2.0,
+        name="FLT_YAW_WC",
+        minimum=0.1,
+        maximum=30.0,
+        unit="rad/s",
+        description="yaw control bandwidth: c1 = k5 (backstepping) and the LADRC poles",
+    )
+    xy_sliding_ratio: float = param(
+        3.0,
+        name="BS_XY_KSR",
+        minimum=0.0,
+        maximum=10.0,
+        unit="m/s^4/(rad/s)",
+        description="xy sliding-mode gain per unit of control bandwidth: k_s = ratio * FLT_XY_WC",
     )
     sliding_power: float = param(
         0.6,
@@ -77,53 +82,21 @@ class FlatGains:
         unit="1",
         description="power gamma of the sliding term sig(w4)",
     )
-    z_c1: float = param(
-        2.0,
-        name="BS_Z_C1",
-        minimum=0.01,
-        maximum=50.0,
-        unit="1/s",
-        description="z backstepping gain c1",
-    )
-    z_k5: float = param(
-        2.0,
-        name="BS_Z_K5",
-        minimum=0.01,
-        maximum=50.0,
-        unit="1/s",
-        description="z backstepping gain k5",
-    )
-    z_ks: float = param(
-        0.2,
-        name="BS_Z_KS",
+    z_sliding_ratio: float = param(
+        0.1,
+        name="BS_Z_KSR",
         minimum=0.0,
-        maximum=50.0,
-        unit="m/s^2",
-        description="z sliding-mode gain k_s",
+        maximum=10.0,
+        unit="m/s^2/(rad/s)",
+        description="z sliding-mode gain per unit of control bandwidth: k_s = ratio * FLT_Z_WC",
     )
-    yaw_c1: float = param(
-        2.0,
-        name="BS_YAW_C1",
-        minimum=0.01,
-        maximum=50.0,
-        unit="1/s",
-        description="yaw backstepping gain c1",
-    )
-    yaw_k5: float = param(
-        2.0,
-        name="BS_YAW_K5",
-        minimum=0.01,
-        maximum=50.0,
-        unit="1/s",
-        description="yaw backstepping gain k5",
-    )
-    yaw_ks: float = param(
-        0.2,
-        name="BS_YAW_KS",
+    yaw_sliding_ratio: float = param(
+        0.1,
+        name="BS_YAW_KSR",
         minimum=0.0,
-        maximum=50.0,
-        unit="rad/s^2",
-        description="yaw sliding-mode gain k_s",
+        maximum=10.0,
+        unit="rad/s^2/(rad/s)",
+        description="yaw sliding-mode gain per unit of control bandwidth: ratio * FLT_YAW_WC",
     )
     eso_alpha: float = param(
         0.7,
@@ -150,7 +123,7 @@ class FlatGains:
         description="floor of the fractional-term regularisation delta",
     )
     eso_xy_rad_s: float = param(
-        30.0,
+        15.0,
         name="ESO_XY_W",
         minimum=1.0,
         maximum=200.0,
@@ -158,7 +131,7 @@ class FlatGains:
         description="xy observer bandwidth omega_o (5th order)",
     )
     eso_z_rad_s: float = param(
-        30.0,
+        15.0,
         name="ESO_Z_W",
         minimum=1.0,
         maximum=200.0,
@@ -173,30 +146,93 @@ class FlatGains:
         unit="rad/s",
         description="yaw observer bandwidth (3rd order)",
     )
-    ladrc_xy_rad_s: float = param(
-        29.0**0.25,
-        name="LADRC_XY_WC",
-        minimum=0.1,
-        maximum=50.0,
-        unit="rad/s",
-        description="LADRC xy control bandwidth (matches K1 = 29)",
+    eso_err_ref_mps2: float = param(
+        0.02,
+        name="ESO_EREF_ACC",
+        minimum=1e-6,
+        maximum=10.0,
+        unit="m/s^2",
+        description=(
+            "aided observers: disturbance innovation where the fractional and linear"
+            " injections match"
+        ),
     )
-    ladrc_z_rad_s: float = param(
-        5.0**0.5,
-        name="LADRC_Z_WC",
-        minimum=0.1,
-        maximum=50.0,
+    fusion_pos_rad_s: float = param(
+        2.0,
+        name="FLT_POS_W",
+        minimum=0.01,
+        maximum=1000.0,
         unit="rad/s",
-        description="LADRC z control bandwidth (sqrt 5)",
+        description="aided observers: bandwidth of the position fix against the inertial path",
     )
-    ladrc_yaw_rad_s: float = param(
-        5.0**0.5,
-        name="LADRC_YAW_WC",
-        minimum=0.1,
-        maximum=50.0,
+    fusion_vel_rad_s: float = param(
+        5.0,
+        name="FLT_VEL_W",
+        minimum=0.01,
+        maximum=1000.0,
         unit="rad/s",
-        description="LADRC yaw control bandwidth",
+        description="aided observers: bandwidth of the velocity fix against the inertial path",
     )
+    fix_delay_s: float = param(
+        0.0,
+        name="FLT_FIX_DELAY",
+        minimum=0.0,
+        maximum=0.3,
+        unit="s",
+        description=(
+            "aided observers: latency of the position/velocity fix (fused on a delayed"
+            " horizon, as EKF2_EV_DELAY)"
+        ),
+    )
+    tilt_max_deg: float = param(
+        30.0,
+        name="FLT_TILT_MAX",
+        minimum=5.0,
+        maximum=60.0,
+        unit="deg",
+        description=(
+            "tilt the xy law may ask for from a position or velocity error: the errors are"
+            " limited to g tan(tilt) / omega_c^2 * FLT_ERR_SCL and g tan(tilt) / omega_c"
+        ),
+    )
+    error_scale: float = param(
+        3.0,
+        name="FLT_ERR_SCL",
+        minimum=0.5,
+        maximum=100.0,
+        unit="1",
+        description="xy error limits in units of the tilt limit's acceleration (see FLT_TILT_MAX)",
+    )
+
+    def xy_error_limits(self, gravity_mps2: float) -> tuple[float, float]:
+        """(position, velocity) error lengths beyond which the xy law sees them limited."""
+        acc = gravity_mps2 * math.tan(math.radians(self.tilt_max_deg))
+        w = self.xy_control_rad_s
+        return self.error_scale * acc / (w * w), self.error_scale * acc / w
+
+    @property
+    def aided(self) -> bool:
+        """The observers use every measurement (FLT_OBS_SRC = 1), not the position alone."""
+        return self.observer_source >= 0.5
+
+    @property
+    def xy_backstepping(self) -> tuple[float, float, float, float]:
+        """(c1, c2, c3, k5) of the xy law: all equal to the control bandwidth, which puts the
+        closed-loop poles at -omega_c +- 0.618j and -omega_c +- 1.618j (CONTROL.md §4)."""
+        w = self.xy_control_rad_s
+        return w, w, w, w
+
+    @property
+    def xy_ks(self) -> float:
+        return self.xy_sliding_ratio * self.xy_control_rad_s
+
+    @property
+    def z_ks(self) -> float:
+        return self.z_sliding_ratio * self.z_control_rad_s
+
+    @property
+    def yaw_ks(self) -> float:
+        return self.yaw_sliding_ratio * self.yaw_control_rad_s
 
 
 def noisy_navigation_gains(gains: FlatGains) -> FlatGains:

@@ -100,6 +100,19 @@ def known_snap(
     return out[0], out[1]
 
 
+def horizontal_jerk(
+    a: FlatAttitude, psi: float, dpsi: float, thrust: float, thrust_dot: float
+) -> tuple[float, float]:
+    """f_xy' = T' M eps + T (M' eps + M eps'): the rate of the thrust's horizontal acceleration
+    from the attitude's motion and T' (m/s^3, ENU), with M' = psi' dM/dpsi."""
+    s, c = math.sin(psi), math.cos(psi)
+    e1, e2, d1, d2 = a.eps1, a.eps2, a.eps1_dot, a.eps2_dot
+    return (
+        thrust_dot * (c * e1 + s * e2) + thrust * (dpsi * (-s * e1 + c * e2) + c * d1 + s * d2),
+        thrust_dot * (s * e1 - c * e2) + thrust * (dpsi * (c * e1 + s * e2) + s * d1 - c * d2),
+    )
+
+
 def horizontal_acceleration(a: FlatAttitude, psi: float, thrust: float) -> tuple[float, float]:
     """f_xy = T M(psi) eps: the thrust's horizontal acceleration (m/s^2, ENU)."""
     s, c = math.sin(psi), math.cos(psi)

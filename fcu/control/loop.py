@@ -27,7 +27,7 @@ from fcu.control.flat_gains import FlatGains
 from fcu.control.mixer import mix
 from fcu.guidance.reference import FlatReference
 from sim_bridge.common.fast_init import fast_init
-from sim_bridge.common.state import VehicleState
+from sim_bridge.common.state import Vec3, VehicleState
 from sim_bridge.plant.actuators import ActuatorCommands
 from sim_bridge.plant.vehicle import VehicleParams
 
@@ -84,8 +84,15 @@ class ControlLoop:
         )
 
     def step(
-        self, t_s: float, nav: VehicleState, reference: FlatReference | None, armed: bool
+        self,
+        t_s: float,
+        nav: VehicleState,
+        reference: FlatReference | None,
+        armed: bool,
+        accel_frd_mps2: Vec3 | None = None,
     ) -> LoopOutput:
+        """One step on the navigation solution ``nav`` and this step's accelerometer sample
+        (specific force, body FRD; None when there is none)."""
         if not armed or reference is None:
             self.controller = None
             self.on_ground = False
@@ -104,7 +111,7 @@ class ControlLoop:
             )
             if self.tracing and hasattr(self.controller, "tracing"):
                 self.controller.tracing = True
-        out = self.controller.update(t_s, nav, reference)
+        out = self.controller.update(t_s, nav, reference, accel_frd_mps2)
         mixed = mix(out.inputs, nav.euler_rad, nav.euler_rate_rad_s, self.vehicle)
         saturated = any(out.saturated) or any(mixed.saturated)
         if saturated:

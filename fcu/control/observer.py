@@ -145,6 +145,12 @@ class ExtendedStateObserver:
             self.estimate = [p + lc * e for p, lc in zip(self.predicted, self._L)]
         return self.estimate
 
+    def coast(self) -> list[float]:
+        """No measurement this sample: the estimate is the prediction."""
+        self.innovation = 0.0
+        self.estimate = list(self.predicted)
+        return self.estimate
+
     def predict(self, u: float) -> None:
         self.predicted = self._propagate(self._phi_diag, self._gamma, self.estimate, u)
 
@@ -160,6 +166,13 @@ def propagate_chain(c: list[float], g: list[float], x: list[float], u: float) ->
             acc += c[k] * x[i + k]
         out[i] = acc
     return out
+
+
+def _propagate_chain_2(c: list[float], g: list[float], x: list[float], u: float) -> list[float]:
+    """:func:`propagate_chain` written out for order 2 (the aided observers' z and yaw)."""
+    c0, c1 = c
+    x0, x1 = x
+    return [g[0] * u + c0 * x0 + c1 * x1, g[1] * u + c0 * x1]
 
 
 def _propagate_chain_3(c: list[float], g: list[float], x: list[float], u: float) -> list[float]:
@@ -188,4 +201,4 @@ def _propagate_chain_5(c: list[float], g: list[float], x: list[float], u: float)
 
 
 # the controllers' orders, written out: a fifth of the loops' time per prediction (order 5)
-_PROPAGATE_WRITTEN_OUT = {3: _propagate_chain_3, 5: _propagate_chain_5}
+_PROPAGATE_WRITTEN_OUT = {2: _propagate_chain_2, 3: _propagate_chain_3, 5: _propagate_chain_5}

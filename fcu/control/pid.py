@@ -260,16 +260,22 @@ class CascadedPid:
         s = self._s
         return (0.0, 0.0, 0.0) if s is None else (s[9], s[10], s[11])
 
-    def update(self, t_s: float, nav: VehicleState, ref: FlatReference) -> ControlOutput:
+    def update(
+        self,
+        t_s: float,
+        nav: VehicleState,
+        ref: FlatReference,
+        accel_frd_mps2: Vec3 | None = None,
+    ) -> ControlOutput:
         """One control step: model inputs u1..u4 for the navigation state ``nav``.
 
         ``saturated[0]`` is set when either the vertical thrust demand or the collective
         F·b3 fell outside [u1_min, u1_max]. ``t_s`` is not needed: the rate group calls this
         every ``dt_s`` of simulated time. A step is rejected (nothing is updated, the previous
         output is returned and ``rejected_inputs`` counted) if ``nav`` or ``ref`` hold a
-        non-finite number.
+        non-finite number. The accelerometer sample is not used.
         """
-        del t_s
+        del t_s, accel_frd_mps2
         px, py, pz = nav.pos_enu_m
         vx, vy, vz = nav.vel_enu_mps
         phi, theta, psi = nav.euler_rad

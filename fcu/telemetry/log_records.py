@@ -260,19 +260,22 @@ def observer_records(
     """``/fcu/feso/<axis>``: estimated state (position, velocity, acceleration of the axis),
     the innovation and the lumped disturbance estimate at acceleration level."""
     estimate = out.disturbance_acc_enu_mps2 or (0.0, 0.0, 0.0)
+    channels = controller.channel_estimates
+    if channels is None:
+        return {}
     records: dict[str, Record] = {}
-    for axis, observer, disturbance in zip(
+    for axis, state, innovation, disturbance in zip(
         OBSERVER_AXES,
-        (controller.obs_x, controller.obs_y, controller.obs_z, controller.obs_yaw),
-        (estimate[0], estimate[1], estimate[2], controller.obs_yaw.estimate[2]),
+        channels,
+        controller.estimator.innovations(),
+        (estimate[0], estimate[1], estimate[2], channels[3][2]),
         strict=True,
     ):
-        state = observer.estimate
         records[axis] = {
             "t_s": t_s,
             "time_usec": time_usec,
             "state": [state[0], state[1], state[2]],
-            "innovation": observer.innovation,
+            "innovation": innovation,
             "disturbance_mps2": disturbance,
         }
     return records

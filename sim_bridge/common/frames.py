@@ -221,3 +221,19 @@ def quat_ned_frd_to_enu_flu(q_ned_frd: Quat) -> Quat:
     q_ENU_FLU = Q_NED_TO_ENU q_NED_FRD Q_FLU_TO_FRD, the inverse of ``quat_enu_flu_to_ned_frd``.
     """
     return quat_multiply(quat_multiply(quat_conjugate(Q_ENU_TO_NED), q_ned_frd), Q_FLU_TO_FRD)
+
+
+def specific_force_frd_mps2(euler_rad: Vec3, acc_enu_mps2: Vec3, gravity_mps2: float) -> Vec3:
+    """Specific force R^T (a - g_vec) in body FRD (m/s^2) for ENU/FLU Euler angles
+    ``euler_rad``, ENU acceleration ``acc_enu_mps2`` and gravity ``gravity_mps2``."""
+    q_enu_flu = quat_from_euler_zyx(euler_rad[0], euler_rad[1], euler_rad[2])
+    f_enu = (acc_enu_mps2[0], acc_enu_mps2[1], acc_enu_mps2[2] + gravity_mps2)
+    return flu_to_frd(quat_rotate(quat_conjugate(q_enu_flu), f_enu))
+
+
+def enu_acceleration_mps2(euler_rad: Vec3, accel_frd_mps2: Vec3, gravity_mps2: float) -> Vec3:
+    """The inverse of :func:`specific_force_frd_mps2`: the ENU acceleration R f_FLU + g_vec
+    from an accelerometer's specific force in body FRD and the attitude ``euler_rad``."""
+    q_enu_flu = quat_from_euler_zyx(euler_rad[0], euler_rad[1], euler_rad[2])
+    fx, fy, fz = quat_rotate(q_enu_flu, frd_to_flu(accel_frd_mps2))
+    return fx, fy, fz - gravity_mps2

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 
+from sim_bridge.common.frames import specific_force_frd_mps2
 from sim_bridge.common.state import Vec3, VehicleState
 from sim_bridge.plant.actuators import ActuatorCommands, AppliedInputs, unmix
 from sim_bridge.plant.vehicle import VehicleParams
@@ -20,6 +21,12 @@ from sim_bridge.plant.vehicle import VehicleParams
 # (MPC_LAND_SPEED, 0.7 m/s) and ArduPilot's (LAND_SPEED, 0.5 m/s) stay below it, so a normal
 # landing never counts; twice those speeds is a fall rather than a landing.
 HARD_LANDING_MPS = 1.0
+
+# A return to the ground counts as a touchdown only after the skids were this far clear of
+# it: a lift-off of 1e-16 m (thrust a hair over the weight while the vehicle starts to tilt,
+# which takes that hair back) is the skids unloading, not a flight, and its re-contact is not
+# a landing. A millimetre is far below any hop a controller could be blamed for.
+TOUCHDOWN_CLEARANCE_M = 1e-3
 
 
 def derivatives(
@@ -100,7 +107,8 @@ class CoaxialPlant:
     a step that ends at or below the ground while not climbing, it rests there with zero
     velocity, roll, pitch and rates; yaw and horizontal position are kept and then held (skids
     with friction). ``on_ground`` says whether it rests, ``touchdowns`` and ``hard_landings``
-    count its arrivals (the latter faster than HARD_LANDING_MPS). It lifts off when the
+    count its arrivals after flights that cleared the ground by TOUCHDOWN_CLEARANCE_M (the
+    latter faster than HARD_LANDING_MPS). It lifts off when the
     thrust exceeds its weight, because the step from rest then ends above the ground. ``None``
     (the default) means free flight with no ground, step for step the same numbers as without
     this feature.
@@ -129,6 +137,7 @@ class CoaxialPlant:
         self.touchdowns = 0
         self.hard_landings = 0  # touchdowns faster than HARD_LANDING_MPS
         self.last_touchdown_mps = 0.0  # sink rate at the latest touchdown
+        self._cleared = False  # the skids got TOUCHDOWN_CLEARANCE_M clear since the last rest
         if ground_alt_m is not None:
             if not math.isfinite(ground_alt_m):
                 raise ValueError(f"ground altitude must be finite, got {ground_alt_m}")
@@ -146,6 +155,14 @@ class CoaxialPlant:
     @property
     def state(self) -> VehicleState:
         return VehicleState.from_vector(self._time_s, self._x)
+
+    def accelerometer_frd_mps2(self) -> Vec3:
+        """What an ideal accelerometer reads now: the specific force of the last step's mean
+        acceleration, in body FRD at the current attitude (as the simulator's IMU)."""
+        x = self._x
+        return specific_force_frd_mps2(
+            (x[6], x[7], x[8]), self.last_acc_enu_mps2, self.params.gravity_mps2
+        )
 
     def translational_disturbance_mps2(self, wind_enu_mps: Vec3) -> Vec3:
         """The true lumped disturbance w = -c (v - v_w) of model (2) in the current state."""
@@ -209,16 +226,19 @@ class CoaxialPlant:
         z, vz = x[2], x[5]
         if z > ground_alt_m or (z == ground_alt_m and vz > 0.0):
             self.on_ground = False
+            if z - ground_alt_m >= TOUCHDOWN_CLEARANCE_M:
+                self._cleared = True
             return
         if self.on_ground:
             # friction holds the skids where they stand, against wind drag and yaw torque
             x[0], x[1], x[8] = x_prev[0], x_prev[1], x_prev[8]
-        else:
+        elif self._cleared:
             sink_mps = max(-vz, 0.0)
             self.touchdowns += 1
             self.last_touchdown_mps = sink_mps
             if sink_mps > HARD_LANDING_MPS:
                 self.hard_landings += 1
+        self._cleared = False
         self.on_ground = True
         x[2] = ground_alt_m
         x[3] = x[4] = x[5] = 0.0

@@ -17,13 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim_bridge.common.fast_init import fast_init
-from sim_bridge.common.frames import (
-    flu_to_frd,
-    quat_conjugate,
-    quat_from_euler_zyx,
-    quat_rotate,
-    rates_flu_to_frd,
-)
+from sim_bridge.common.frames import rates_flu_to_frd, specific_force_frd_mps2
 from sim_bridge.common.rigid_body import euler_rates_to_body_rates_flu
 from sim_bridge.common.state import Vec3, VehicleState
 from sim_bridge.sim_params import SimParams
@@ -41,14 +35,6 @@ class ImuSample:
     time_usec: int
     accel_frd_mps2: Vec3  # specific force
     gyro_frd_rad_s: Vec3  # body angular rate
-
-
-def specific_force_frd_mps2(euler_rad: Vec3, acc_enu_mps2: Vec3, gravity_mps2: float) -> Vec3:
-    """Specific force R^T (a - g_vec) in body FRD (m/s^2) for ENU/FLU Euler angles
-    ``euler_rad``, ENU acceleration ``acc_enu_mps2`` and gravity ``gravity_mps2``."""
-    q_enu_flu = quat_from_euler_zyx(euler_rad[0], euler_rad[1], euler_rad[2])
-    f_enu = (acc_enu_mps2[0], acc_enu_mps2[1], acc_enu_mps2[2] + gravity_mps2)
-    return flu_to_frd(quat_rotate(quat_conjugate(q_enu_flu), f_enu))
 
 
 class Imu:

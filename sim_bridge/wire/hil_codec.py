@@ -32,6 +32,7 @@ from sim_bridge.common.frames import (
     quat_rotate,
     rates_flu_to_frd,
     rates_frd_to_flu,
+    specific_force_frd_mps2,
 )
 from sim_bridge.common.geodesy import LocalTangentPlane, to_degE7
 from sim_bridge.common.rigid_body import (
@@ -40,7 +41,7 @@ from sim_bridge.common.rigid_body import (
 )
 from sim_bridge.common.state import Vec3, VehicleState
 from sim_bridge.plant.actuators import ActuatorCommands
-from sim_bridge.sensors.imu import ImuSample, specific_force_frd_mps2
+from sim_bridge.sensors.imu import ImuSample
 
 # --- common.xml constants --------------------------------------------------------------------
 
@@ -244,6 +245,15 @@ def odometry_to_state(msg: Any) -> VehicleState:
         euler,
         body_rates_flu_to_euler_rates(euler, omega_flu),
     )
+
+
+def hil_sensor_accel(msg: Any) -> Vec3 | None:
+    """The accelerometer's specific force (body FRD, m/s^2) of a HIL_SENSOR message, or None
+    when its accelerometer bits are not all set or a value is not finite."""
+    if msg.fields_updated & HIL_SENSOR_UPDATED_ACCEL != HIL_SENSOR_UPDATED_ACCEL:
+        return None
+    accel = (float(msg.xacc), float(msg.yacc), float(msg.zacc))
+    return accel if all(map(math.isfinite, accel)) else None
 
 
 def actuator_controls_fields(

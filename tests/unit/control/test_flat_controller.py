@@ -26,7 +26,7 @@ def fly(controller: FlatController, seconds: float, wind=(0.0, 0.0, 0.0), start=
     ref = FlatReference.hold(HOME, 0.4)
     out: ControlOutput | None = None
     for k in range(round(seconds / DT)):
-        out = controller.update(k * DT, state, ref)
+        out = controller.update(k * DT, state, ref, plant.accelerometer_frd_mps2())
         state = plant.step(
             mix(out.inputs, state.euler_rad, state.euler_rate_rad_s, VEHICLE).commands, wind, DT
         )
@@ -85,7 +85,8 @@ def test_non_finite_navigation_holds_the_last_command() -> None:
     bad = VehicleState(DT, (math.nan, 0.0, 3.0), (0, 0, 0), (0, 0, 0), (0, 0, 0))
     assert controller.update(DT, bad, ref) is good
     assert controller.rejected_inputs == 1
-    assert all(math.isfinite(v) for v in controller.obs_x.predicted)
+    after = controller.update(2 * DT, VehicleState.hover(HOME), ref)
+    assert all(map(math.isfinite, (after.inputs.u1_mps2, after.inputs.u2_rad_s2))), after
 
 
 def test_unknown_controller_kind_is_refused() -> None:

@@ -66,7 +66,7 @@ def take_off(controller: str) -> Takeoff:
         t = k * DT_S
         truth = plant.state
         ref = task.reference_at(t)
-        out = loop.step(t, truth, ref, True)
+        out = loop.step(t, truth, ref, True, plant.accelerometer_frd_mps2())
         if out.control is not None:
             limited += out.control.saturated[0]
         max_xy = max(max_xy, horizontal(truth.pos_enu_m))
@@ -84,7 +84,7 @@ def wind_step_in_hover(controller: str) -> float:
     worst = 0.0
     for k in range(round(FLOWN_S / DT_S)):
         truth = plant.state
-        out = ctrl.update(k * DT_S, truth, ref)
+        out = ctrl.update(k * DT_S, truth, ref, plant.accelerometer_frd_mps2())
         worst = max(worst, horizontal(truth.pos_enu_m))
         commands = mix(out.inputs, truth.euler_rad, truth.euler_rate_rad_s, VEHICLE).commands
         plant.step(commands, WIND_ENU_MPS, DT_S)
@@ -143,7 +143,7 @@ def land(controller: str) -> Touchdown:
     for k in range(round(end_s / DT_S)):
         t = k * DT_S
         ref = hold if t < hold_s else task.reference_at(t)
-        out = loop.step(t, plant.state, ref, True)
+        out = loop.step(t, plant.state, ref, True, plant.accelerometer_frd_mps2())
         if touchdown_at is not None:
             saturated += out.saturated
         plant.step(out.commands, WIND_ENU_MPS, DT_S)

@@ -108,7 +108,9 @@ class Flight:
         else:
             if self.controller is None:
                 self.controller = make_controller("feso", self.vehicle, DT_S, FlatGains())
-            control = self.controller.update(self.t_s, nav, out.reference)
+            control = self.controller.update(
+                self.t_s, nav, out.reference, self.plant.accelerometer_frd_mps2()
+            )
             commands = mix(
                 control.inputs, nav.euler_rad, nav.euler_rate_rad_s, self.vehicle
             ).commands

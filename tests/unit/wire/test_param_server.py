@@ -35,10 +35,10 @@ def test_list_covers_every_row_with_stable_indices(server: ParameterServer) -> N
 
 
 def test_set_applies_and_echoes_the_new_value(server: ParameterServer) -> None:
-    outcome = server.set("BS_XY_KS", 0.8, MAV_PARAM_TYPE_REAL32)
+    outcome = server.set("BS_XY_KSR", 0.8, MAV_PARAM_TYPE_REAL32)
     assert outcome.refusal is None
     assert outcome.echo is not None and outcome.echo.wire_value == pytest.approx(0.8)
-    assert server.table(FlatGains).xy_ks == pytest.approx(0.8)
+    assert server.table(FlatGains).xy_sliding_ratio == pytest.approx(0.8)
 
 
 @pytest.mark.parametrize(
@@ -77,9 +77,9 @@ def test_integer_parameters_travel_bytewise(server: ParameterServer) -> None:
 
 def test_guard_vetoes_a_write(server: ParameterServer) -> None:
     guarded = ParameterServer([FlatGains()], guard=lambda name, value: "not while flying")
-    outcome = guarded.set("BS_XY_KS", 0.8, MAV_PARAM_TYPE_REAL32)
+    outcome = guarded.set("BS_XY_KSR", 0.8, MAV_PARAM_TYPE_REAL32)
     assert outcome.refusal == "not while flying"
-    assert guarded.table(FlatGains).xy_ks == 0.5
+    assert guarded.table(FlatGains).xy_sliding_ratio == FlatGains().xy_sliding_ratio
 
 
 def test_duplicate_names_across_tables_are_refused_at_start() -> None:
