@@ -1,7 +1,10 @@
 """Navigation-noise study: where each controller stops being usable (table, plot; asserts nothing).
 
-Every controller of ``fcu.control.controllers.CONTROLLERS`` (a new one joins the table by being
-registered there) is flown by the in-process runner on three scenarios:
+Five variants (``VARIANTS``): the aided FESO and LADRC of the defaults (FLT_OBS_SRC = 1,
+told the fix's latency through FLT_FIX_DELAY as EKF2 is told EKF2_EV_DELAY), the paper's
+position-only FESO and LADRC (FLT_OBS_SRC = 0 with the §11 gains of
+``fcu.control.flat_gains.position_only_gains``) and ``pid_tuned``. Each is flown by the
+in-process runner on three scenarios:
 
 * ``hover``: hold 3 m in a steady 4 m/s wind from the east, 20 s (a hover reaches its noise-
   driven steady state within a few seconds; 18 s of it after the 2 s settling are measured);
@@ -10,7 +13,8 @@ registered there) is flown by the in-process runner on three scenarios:
 * ``jezero_survey``: the default mission's trajectory under S2_moderate, its whole 84 s;
 
 on the nominal plant and ideal navigation plus the measurement noise of
-``sim_bridge.sensors.measurement_noise`` (one case per row of ``NOISE_CASES``). Every flight
+``sim_bridge.sensors.measurement_noise`` (one case per row of ``NOISE_CASES``) and, in every
+case but ``ideal``, the simulator's IMU noise on the accelerometer and the rates. Every flight
 has the same seed, so the controllers meet the same gusts and the same noise draws.
 
 Per flight: RMSE and max of the 3D error of the true position against the reference after the
@@ -22,13 +26,14 @@ per-step |Δu2|, |Δu3| over the flight, rad/s²), and whether the flight diverg
 
 writes ``DIR/noise_study.md`` (the table) and ``DIR/noise_study.png`` (RMSE against the white
 position noise per controller, log-log) and prints the table and the wall time. The full
-study (132 flights, at most 7 200 s of flight: a diverged one stops early) takes about 2
+study (180 flights, at most 7 200 s of flight: a diverged one stops early) takes about 2
 minutes of wall time with 2 workers on 2 cores (110 s measured); --quick a few seconds.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import multiprocessing
 import sys
@@ -37,7 +42,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from fcu.control.controllers import CONTROLLERS
+from fcu.control.flat_gains import FlatGains, position_only_gains
 from fcu.guidance.reference import FlatReference, Trajectory
 from sim_bridge.common.state import VehicleState
 from sim_bridge.common.tracking_metrics import TrackingAccumulator
@@ -69,23 +74,34 @@ POOL_TIMEOUT_S = 3600.0  # the full study takes minutes; an hour means something
 
 @dataclass(frozen=True, slots=True)
 class NoiseCase:
-    """One noise setting; ``pos_sigma_m`` is also the x of the plot's white-noise ladder."""
+    """One noise setting; ``pos_sigma_m`` is also the x of the plot's white-noise ladder.
+
+    ``imu`` adds the simulator's IMU noise (SIM_ACC_RND, SIM_GYR_RND) to the accelerometer
+    and the rates: every case but the first has it, as a real vehicle always does.
+    """
 
     label: str
     pos_sigma_m: float
     vel_sigma_mps: float = 0.0
     fix_rate_hz: float | None = None  # None: a fix every loop step (400 Hz)
     latency_s: float = 0.0
+    imu: bool = True
 
     @property
     def on_ladder(self) -> bool:
         """Part of the white-position ladder (400 Hz, no latency, no velocity noise)."""
-        return self.fix_rate_hz is None and self.latency_s == 0.0 and self.vel_sigma_mps == 0.0
+        return (
+            self.imu
+            and self.fix_rate_hz is None
+            and self.latency_s == 0.0
+            and self.vel_sigma_mps == 0.0
+        )
 
 
 # The one parameter table of the study (the issue's cases).
 NOISE_CASES: tuple[NoiseCase, ...] = (
-    NoiseCase("0", 0.0),
+    NoiseCase("ideal", 0.0, imu=False),
+    NoiseCase("IMU only", 0.0),
     NoiseCase("0.1 mm", 0.1e-3),
     NoiseCase("0.5 mm", 0.5e-3),
     NoiseCase("1 mm", 1e-3),
@@ -97,8 +113,34 @@ NOISE_CASES: tuple[NoiseCase, ...] = (
     NoiseCase("1 cm @30 Hz +60 ms", 10e-3, fix_rate_hz=30.0, latency_s=0.060),
     NoiseCase("5 mm + 5 cm/s", 5e-3, vel_sigma_mps=0.05),
 )
-QUICK_CASES = ("0", "1 cm @30 Hz +30 ms")
-QUICK_CONTROLLERS = ("feso", "pid_tuned")
+
+
+@dataclass(frozen=True, slots=True)
+class Variant:
+    """A controller as flown in the study: its registry name and, for the flat ones, which
+    observers (the aided default, or the paper's position-only configuration of §11)."""
+
+    label: str
+    controller: str
+    position_only: bool = False
+
+    def gains(self, case: NoiseCase) -> FlatGains:
+        """Its gains in ``case``: the aided estimator is told the fix's latency, as EKF2 is
+        told EKF2_EV_DELAY; the position-only observers have no such input."""
+        if self.position_only:
+            return position_only_gains()
+        return dataclasses.replace(FlatGains(), fix_delay_s=case.latency_s)
+
+
+VARIANTS: tuple[Variant, ...] = (
+    Variant("feso", "feso"),
+    Variant("feso pos-only", "feso", position_only=True),
+    Variant("ladrc", "ladrc"),
+    Variant("ladrc pos-only", "ladrc", position_only=True),
+    Variant("pid_tuned", "pid_tuned"),
+)
+QUICK_CASES = ("ideal", "1 cm @30 Hz +30 ms")
+QUICK_VARIANTS = ("feso", "pid_tuned")
 QUICK_DURATION_S = 2.5  # 0.5 s measured after the settling: enough to get finite figures
 
 
@@ -132,7 +174,7 @@ def scenario(name: str) -> tuple[Trajectory, GustProfile, str, float]:
 @dataclass(frozen=True, slots=True)
 class Flight:
     scenario: str
-    controller: str
+    variant: Variant
     case: NoiseCase
     duration_s: float | None = None  # None: the scenario's own
 
@@ -171,7 +213,7 @@ def fly(flight: Flight) -> FlightResult:
     trajectory, profile, profile_name, duration_s = scenario(flight.scenario)
     case = flight.case
     config = SimulationConfig(
-        flight.controller,
+        flight.variant.controller,
         trajectory,
         profile,
         profile_name,
@@ -182,6 +224,8 @@ def fly(flight: Flight) -> FlightResult:
         nav_vel_noise_sigma_mps=case.vel_sigma_mps,
         nav_fix_rate_hz=case.fix_rate_hz,
         nav_latency_s=case.latency_s,
+        imu_noise=case.imu,
+        flat_gains=flight.variant.gains(case),
     )
     settled = _SettledError(trajectory, 1.0 / RATE_HZ)
     report = simulate(config, on_step=settled)
@@ -227,9 +271,9 @@ def format_tables(results: Sequence[FlightResult]) -> str:
     scenarios = list(dict.fromkeys(r.flight.scenario for r in results))
     for name in scenarios:
         rows = [r for r in results if r.flight.scenario == name]
-        controllers = list(dict.fromkeys(r.flight.controller for r in rows))
+        controllers = list(dict.fromkeys(r.flight.variant.label for r in rows))
         cases = list(dict.fromkeys(r.flight.case for r in rows))
-        by = {(r.flight.controller, r.flight.case): r for r in rows}
+        by = {(r.flight.variant.label, r.flight.case): r for r in rows}
         out.append(f"### {name}")
         out.append("")
         out.append(
@@ -247,7 +291,7 @@ def format_tables(results: Sequence[FlightResult]) -> str:
         out.append("Largest usable white position noise at 400 Hz:")
         out.append("")
         for c in controllers:
-            out.append(f"* {c}: {usable_limit([r for r in rows if r.flight.controller == c])}")
+            out.append(f"* {c}: {usable_limit([r for r in rows if r.flight.variant.label == c])}")
         out.append("")
     return "\n".join(out)
 
@@ -270,9 +314,9 @@ def write_plot(path: Path, results: Sequence[FlightResult]) -> None:
     floor_x = 0.03  # mm: where the noise-free case is drawn on the log axis
     for ax, name in zip(axes, scenarios, strict=True):
         rows = [r for r in results if r.flight.scenario == name and r.flight.case.on_ladder]
-        for c in dict.fromkeys(r.flight.controller for r in rows):
+        for c in dict.fromkeys(r.flight.variant.label for r in rows):
             mine = sorted(
-                (r for r in rows if r.flight.controller == c),
+                (r for r in rows if r.flight.variant.label == c),
                 key=lambda r: r.flight.case.pos_sigma_m,
             )
             xs = [max(1e3 * r.flight.case.pos_sigma_m, floor_x) for r in mine]
@@ -297,12 +341,13 @@ def flights(quick: bool) -> list[Flight]:
     if quick:
         cases = [c for c in NOISE_CASES if c.label in QUICK_CASES]
         return [
-            Flight(s, c, case, QUICK_DURATION_S)
+            Flight(s, v, case, QUICK_DURATION_S)
             for s in ("hover", "figure8")
-            for c in QUICK_CONTROLLERS
+            for v in VARIANTS
+            if v.label in QUICK_VARIANTS
             for case in cases
         ]
-    return [Flight(s, c, case) for s in SCENARIOS for c in CONTROLLERS for case in NOISE_CASES]
+    return [Flight(s, v, case) for s in SCENARIOS for v in VARIANTS for case in NOISE_CASES]
 
 
 def run(todo: Sequence[Flight], workers: int) -> list[FlightResult]:

@@ -18,9 +18,10 @@ import numpy as np
 from fcu.control.control_types import Controller, ControlOutput
 from fcu.control.controllers import make_controller
 from fcu.control.flat_controller import FlatController
-from fcu.control.flat_gains import FlatGains, noisy_navigation_gains
+from fcu.control.flat_gains import FlatGains
 from fcu.control.loop import LoopOutput
 from fcu.control.mixer import mix
+from fcu.control.pid import PidGains
 from fcu.guidance.reference import FlatReference, Trajectory
 from fcu.telemetry.flight_log import FlightLog
 from sim_bridge.common.frames import rates_frd_to_flu
@@ -73,9 +74,12 @@ class SimulationConfig:
     # the IMU's white noise (sim_bridge.sensors.imu, at the simulator's SIM_ACC_RND and
     # SIM_GYR_RND defaults) on the accelerometer the aided observers read and on the rates
     imu_noise: bool = False
-    # the flat controllers' gains; None: the FlatGains defaults (noisy-navigation setting
-    # in the robust case)
+    # the flat controllers' gains; None: the FlatGains defaults
     flat_gains: FlatGains | None = None
+    pid_gains: PidGains | None = None  # the PID's gains; None: those of its name
+    # the true plant's u2..u4 lag (s) instead of the nominal (or the robust case's 20 ms);
+    # None leaves it as it is
+    actuator_lag_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.robust and self.nav_sigma_m != 0.0:
@@ -86,6 +90,9 @@ class SimulationConfig:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
         if self.mass_scale == 0.0:
             raise ValueError("mass_scale must be > 0")
+        lag = self.actuator_lag_s
+        if lag is not None and not (math.isfinite(lag) and lag >= 0.0):
+            raise ValueError(f"actuator_lag_s must be finite and >= 0, got {lag}")
         self.measurement_noise()  # validates the noise fields
         if self.nav_latency_s > 0.0 and self.rate_hz > 0.0:
             latency_steps(self.nav_latency_s, 1.0 / self.rate_hz)  # whole steps or ValueError
@@ -205,6 +212,43 @@ def _record_step(
     flight_log.step(t, time_usec, nav, ref, loop_output, controller.name, controller)
 
 
+HOVER_STEP_ALT_M = 3.0
+
+
+def wind_step_in_hover(
+    controller_name: str,
+    gains: FlatGains,
+    wind_enu_mps: Vec3,
+    duration_s: float,
+    *,
+    rate_hz: float = 400.0,
+    plant_params: VehicleParams | None = None,
+    pid_gains: PidGains | None = None,
+) -> float:
+    """The largest horizontal drift (m) when the steady wind ``wind_enu_mps`` hits the vehicle
+    hovering level and still at 3 m (the skids' view of a take-off in that wind), flown for
+    ``duration_s`` with an ideal IMU and navigation; the controller keeps the nominal model."""
+    dt = 1.0 / rate_hz
+    nominal = VehicleParams()
+    controller = make_controller(controller_name, nominal, dt, gains, pid_gains)
+    plant = CoaxialPlant(plant_params or nominal, VehicleState.hover((0.0, 0.0, HOVER_STEP_ALT_M)))
+    ref = FlatReference.hold((0.0, 0.0, HOVER_STEP_ALT_M), 0.0)
+    worst = 0.0
+    for k in range(round(duration_s * rate_hz)):
+        truth = plant.state
+        out = controller.update(k * dt, truth, ref, plant.accelerometer_frd_mps2())
+        drift = math.hypot(truth.pos_enu_m[0], truth.pos_enu_m[1])
+        if not math.isfinite(drift):
+            return math.inf
+        worst = max(worst, drift)
+        commands = mix(out.inputs, truth.euler_rad, truth.euler_rate_rad_s, nominal).commands
+        try:
+            plant.step(commands, wind_enu_mps, dt)
+        except (ValueError, OverflowError):  # a tumbling vehicle's angles ran to infinity
+            return math.inf
+    return worst
+
+
 def simulate(
     config: SimulationConfig,
     flight_log: FlightLog | None = None,
@@ -221,12 +265,12 @@ def simulate(
     nominal = VehicleParams()
     plant_params = robust_plant(nominal) if config.robust else nominal
     plant_params = model_error_plant(plant_params, config.mass_scale, config.damping_scale)
-    gains = config.flat_gains
-    if gains is None:
-        gains = noisy_navigation_gains(FlatGains()) if config.robust else FlatGains()
+    if config.actuator_lag_s is not None:
+        plant_params = dataclasses.replace(plant_params, actuator_lag_s=config.actuator_lag_s)
+    gains = config.flat_gains or FlatGains()
     # a third child leaves the first two as they were: flights without the noise are unchanged
     rng_gusts, rng_nav, rng_fix, rng_imu = np.random.default_rng(config.seed).spawn(4)
-    controller = make_controller(config.controller, nominal, dt, gains)
+    controller = make_controller(config.controller, nominal, dt, gains, config.pid_gains)
     if flight_log is not None and hasattr(controller, "tracing"):
         controller.tracing = True
     ref0 = config.trajectory.reference_at(0.0)
@@ -282,7 +326,11 @@ def simulate(
             )
         if on_step is not None:
             on_step(truth, commands)
-        truth = plant.step(commands, wind.vel_enu_mps, dt)
+        try:
+            truth = plant.step(commands, wind.vel_enu_mps, dt)
+        except (ValueError, OverflowError):  # a tumbling vehicle's angles ran to infinity
+            tracking.add_error((math.nan, math.nan, math.nan), ref.pos_enu_m)
+            break
     wall = time.perf_counter() - wall0
 
     figures = tracking.figures()

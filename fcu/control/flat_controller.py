@@ -156,7 +156,8 @@ class FlatController:
         self._feedforward = gains.feedforward >= 0.5
         self._started = False
         self._last_output: ControlOutput | None = None
-        self.rejected_inputs = 0
+        self.rejected_inputs = 0  # steps whose navigation or reference held a non-number
+        self.numeric_faults = 0  # steps whose arithmetic failed or gave a non-number
         self.tracing = False  # set by a logging caller: then ``trace`` is filled every step
         self.trace: FlatTrace | None = None
         # the channels' estimates of the last step (x, y: p..w''; z, yaw: value, rate, w)
@@ -176,13 +177,49 @@ class FlatController:
         """One control step at simulated time ``t_s`` (the controller keeps no other clock).
 
         ``accel_frd_mps2`` is this step's accelerometer sample (specific force, body FRD), used
-        by the aided estimator; None: no sample this step.
+        by the aided estimator; None: no sample this step. No exception leaves this method:
+        a non-finite input is rejected and a step whose arithmetic fails (a runaway estimate
+        in a diverging flight) is counted; both return the last good output.
         """
-        if not all(map(math.isfinite, (*nav.pos_enu_m, *nav.euler_rad, *nav.euler_rate_rad_s))):
+        del t_s  # the rate group calls this every dt_s of simulated time
+        # a NaN or inf anywhere makes the sum non-finite (so do finite values near 1e308,
+        # which are garbage too): one check instead of thirty
+        if not math.isfinite(
+            sum(nav.pos_enu_m) + sum(nav.vel_enu_mps) + sum(nav.euler_rad)
+            + sum(nav.euler_rate_rad_s) + sum(ref.pos_enu_m) + sum(ref.vel_enu_mps)
+            + sum(ref.acc_enu_mps2) + sum(ref.jerk_enu_mps3) + sum(ref.snap_enu_mps4)
+            + ref.yaw_rad + ref.yaw_rate_rad_s + ref.yaw_acc_rad_s2
+        ):  # fmt: skip
             self.rejected_inputs += 1
-            if self._last_output is not None:
-                return self._last_output
-            raise ValueError("the first navigation solution is not finite")
+            return self._held()
+        try:
+            out = self._step(nav, ref, accel_frd_mps2)
+        except (ArithmeticError, ValueError):  # math.tan/cos/pow of a runaway estimate
+            out = None
+        inputs = out.inputs if out is not None else None
+        if inputs is None or not math.isfinite(
+            inputs.u1_mps2 + inputs.u2_rad_s2 + inputs.u3_rad_s2 + inputs.u4_rad_s2
+        ):
+            # the estimates ran away (a diverging flight): hold the last command, count it,
+            # and start the estimators again from the next fix
+            self.numeric_faults += 1
+            self._started = False
+            self.prefilter.reset(self.vehicle.gravity_mps2)
+            return self._held()
+        self._last_output = out
+        return out
+
+    def _held(self) -> ControlOutput:
+        """The last good output; before the first, level hover thrust."""
+        if self._last_output is not None:
+            return self._last_output
+        return ControlOutput(
+            ModelInputs(self.vehicle.gravity_mps2, 0.0, 0.0, 0.0), (False,) * 4, None
+        )
+
+    def _step(
+        self, nav: VehicleState, ref: FlatReference, accel_frd_mps2: Vec3 | None
+    ) -> ControlOutput:
         if not self._started:
             self._start(nav)
         veh = self.vehicle
@@ -268,7 +305,6 @@ class FlatController:
             (sat1, sat2, sat3, sat4),
             (px[2] - fx, py[2] - fy, qz[2]),
         )
-        self._last_output = out
         if self.tracing:
             self.channel_estimates = (px, py, qz, q)
             self.trace = FlatTrace(

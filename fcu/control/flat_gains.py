@@ -235,6 +235,25 @@ class FlatGains:
         return self.yaw_sliding_ratio * self.yaw_control_rad_s
 
 
+def position_only_gains() -> FlatGains:
+    """The paper's configuration as CONTROL.md §11 recommends it: observers on the position
+    alone (FLT_OBS_SRC = 0), every control bandwidth 2 rad/s, omega_o = 30 / 30 / 15 rad/s,
+    k_s = 0.5 (xy) and 0.2 (z, yaw). Kept for comparison with the aided default."""
+    return dataclasses.replace(
+        FlatGains(),
+        observer_source=0.0,
+        xy_control_rad_s=2.0,
+        z_control_rad_s=2.0,
+        yaw_control_rad_s=2.0,
+        xy_sliding_ratio=0.25,
+        z_sliding_ratio=0.1,
+        yaw_sliding_ratio=0.1,
+        eso_xy_rad_s=30.0,
+        eso_z_rad_s=30.0,
+        eso_yaw_rad_s=15.0,
+    )
+
+
 def noisy_navigation_gains(gains: FlatGains) -> FlatGains:
     """The §11 setting for noisy navigation: omega_o = 15 on every channel, delta_min 0.5 mm."""
     return dataclasses.replace(

@@ -26,6 +26,11 @@ class ThrustPrefilter:
         self.thrust = initial_mps2
         self.thrust_dot = 0.0
 
+    def reset(self, thrust_mps2: float) -> None:
+        """Start again at rest at ``thrust_mps2``."""
+        self.thrust = thrust_mps2
+        self.thrust_dot = 0.0
+
     def second_derivative(self, command: float) -> float:
         """T'' at the start of the sample for the command ``command``."""
         w = self._w

@@ -21,23 +21,22 @@ from dataclasses import dataclass
 
 import pytest
 
-from fcu.control.controllers import make_controller
 from fcu.control.flat_gains import FlatGains
 from fcu.control.loop import ControlLoop
-from fcu.control.mixer import mix
 from fcu.guidance.reference import FlatReference
 from fcu.mission.flight_tasks import LandTask, takeoff_task
 from fcu.mission.nav_params import NavParams
 from sim_bridge.common.state import VehicleState
 from sim_bridge.plant.dynamics import CoaxialPlant, trimmed_hover
 from sim_bridge.plant.vehicle import VehicleParams
+from sitl.simulation import wind_step_in_hover as hover_drift
 
 DT_S = 1.0 / 400.0
 VEHICLE = VehicleParams()
 WIND_ENU_MPS = (7.1, -1.6, 0.0)
 TAKEOFF_ALT_M = 3.0
 FLOWN_S = 6.0  # the horizontal transient of every controller is over by then (peaks < 2.5 s)
-CONTROLLERS = ("feso", "ladrc", "pid")
+CONTROLLERS = ("feso", "ladrc", "pid", "pid_tuned")
 
 
 def horizontal(p: tuple[float, float, float]) -> float:
@@ -78,17 +77,7 @@ def take_off(controller: str) -> Takeoff:
 @functools.cache
 def wind_step_in_hover(controller: str) -> float:
     """The horizontal drift (m) when the same wind hits the vehicle hovering level at 3 m."""
-    ctrl = make_controller(controller, VEHICLE, DT_S, FlatGains())
-    plant = CoaxialPlant(VEHICLE, VehicleState.hover((0.0, 0.0, TAKEOFF_ALT_M)))
-    ref = FlatReference.hold((0.0, 0.0, TAKEOFF_ALT_M), 0.0)
-    worst = 0.0
-    for k in range(round(FLOWN_S / DT_S)):
-        truth = plant.state
-        out = ctrl.update(k * DT_S, truth, ref, plant.accelerometer_frd_mps2())
-        worst = max(worst, horizontal(truth.pos_enu_m))
-        commands = mix(out.inputs, truth.euler_rad, truth.euler_rate_rad_s, VEHICLE).commands
-        plant.step(commands, WIND_ENU_MPS, DT_S)
-    return worst
+    return hover_drift(controller, FlatGains(), WIND_ENU_MPS, FLOWN_S)
 
 
 @pytest.mark.parametrize("controller", CONTROLLERS)
@@ -102,6 +91,16 @@ def test_takeoff_drift_is_that_of_the_same_wind_hitting_a_hover(controller: str)
     assert flown.max_xy_error_m <= 1.1 * in_hover, (
         f"{controller}: take-off drift {flown.max_xy_error_m:.3f} m, the same wind in hover "
         f"{in_hover:.3f} m (limit {1.1 * in_hover:.3f} m)"
+    )
+
+
+def test_feso_takes_off_in_the_side_wind_with_less_drift_than_the_tuned_pid() -> None:
+    """Given the same take-off, the FESO (aided observers: the accelerometer shows the drag the
+    moment the skids unload) drifts less than the re-tuned PID. Measured: 49 mm against 79 mm;
+    before the aided observers and the bandwidth design the FESO drifted 274 mm."""
+    feso, pid = take_off("feso"), take_off("pid_tuned")
+    assert feso.max_xy_error_m < pid.max_xy_error_m, (
+        f"feso {feso.max_xy_error_m:.3f} m, pid_tuned {pid.max_xy_error_m:.3f} m"
     )
 
 

@@ -1,0 +1,47 @@
+"""``benchmarks/tune.py --quick``: one command sweeps, tables, plots and states margins."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[3]
+TUNE_TIMEOUT_S = 150.0  # the quick sweep is 3 candidates of 3 s flights: seconds on 2 cores
+
+pytestmark = pytest.mark.timeout(200)
+
+
+def test_quick_tuning_writes_the_trade_off_the_choice_and_the_margins(tmp_path: Path) -> None:
+    out = tmp_path / "tune"
+    done = subprocess.run(
+        [sys.executable, str(REPO / "benchmarks" / "tune.py"), "--quick", "--out", str(out)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=TUNE_TIMEOUT_S,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    report = (out / "tuning.md").read_text(encoding="utf-8")
+    png = (out / "tuning.png").read_bytes()
+    assert png.startswith(b"\x89PNG\r\n\x1a\n") and len(png) > 10_000
+    assert report in done.stdout
+    rows = [line for line in report.splitlines() if re.match(r"\| (feso|ladrc|pid_tuned) ", line)]
+    candidates = [r for r in rows if r.endswith("| yes |") or r.endswith("| no |")]
+    assert len(candidates) == 3, report  # feso, ladrc on its poles, pid_tuned
+    # every figure of every candidate is a number of mm (or says the flight diverged)
+    for row in candidates:
+        cells = row.strip("|").split("|")
+        assert re.fullmatch(r" \d+\.\d\d ", cells[1]), row
+    # pid_tuned is the yardstick of the cost: exactly 1
+    assert any(r.startswith("| pid_tuned x1 att 8 |") and "| 1 |" in r for r in candidates)
+    margins = [line for line in report.splitlines() if " ms | " in line]
+    assert margins, report
+    for line in margins:
+        m = re.search(r"\| (\d+) ms \| (\d\.\d\d)-(\d\.\d\d) x nominal", line)
+        assert m, line
+        assert float(m.group(2)) <= 1.0 <= float(m.group(3)), line
