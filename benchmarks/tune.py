@@ -28,7 +28,8 @@ default mission and the hover-in-wind case of the issue are not used here):
 **Cost** (lower is better): the geometric mean, over the five cases, of the candidate's figure
 (drift or RMSE) divided by ``pid_tuned``'s on the same case. A candidate is *admissible*
 when none of its flights diverged, a 9 m/s side wind hitting the level hover drifts it less
-than 0.5 m (room beyond the training wind), no case saturates more than 1 % of its steps,
+than 0.5 m (room beyond the training wind) and so does the training lift-off with every xy
+control bandwidth raised by 20 % (a bandwidth margin), no case saturates more than 1 % of its steps,
 and its activity with navigation noise is at most twice its activity without (IMU noise in
 both). The defaults are the admissible candidate of lowest cost. No PID candidate is
 admissible (navigation noise saturates its attitude loop at every gain of the grid), so the
@@ -74,6 +75,10 @@ LIFTOFF_S = 6.0
 # tumble, so a design needs room beyond the training wind
 STRONG_LIFTOFF_WIND_ENU_MPS = (6.4, 6.4, 0.0)
 STRONG_LIFTOFF_LIMIT_M = 0.5
+# bandwidth margin: the lift-off must stay below STRONG_LIFTOFF_LIMIT_M with every xy control
+# bandwidth raised by this factor (a lighter or more effective vehicle than modelled raises
+# the loop gain alike); the grid's step from 6 to 7 rad/s is where designs start to tumble
+BANDWIDTH_MARGIN = 1.2
 SATURATION_LIMIT = 0.01  # a case may saturate at most 1 % of its steps
 ACTIVITY_RATIO_LIMIT = 2.0  # activity with navigation noise / without (IMU noise in both)
 STABLE_RMSE_M = 0.1  # the margins' bisection: stable = not diverged and RMSE below this
@@ -194,6 +199,7 @@ class Result:
     candidate: Candidate
     liftoff_m: float
     strong_liftoff_m: float
+    margin_liftoff_m: float  # the training lift-off at BANDWIDTH_MARGIN x omega_c
     cases: dict[str, Figures]
 
     @property
@@ -202,6 +208,7 @@ class Result:
         return (
             math.isfinite(self.liftoff_m)
             and self.strong_liftoff_m < STRONG_LIFTOFF_LIMIT_M
+            and self.margin_liftoff_m < STRONG_LIFTOFF_LIMIT_M
             and not any(f.diverged for f in self.cases.values())
         )
 
@@ -263,13 +270,21 @@ def evaluate(args: tuple[Candidate, float]) -> Result:
         lift_s,
         pid_gains=pid_gains(candidate) if is_pid else None,
     )
+    margin = 0.0
+    if not is_pid:
+        faster = dataclasses.replace(
+            candidate, xy_control_rad_s=BANDWIDTH_MARGIN * candidate.xy_control_rad_s
+        )
+        margin = wind_step_in_hover(
+            candidate.controller, faster.flat_gains(), LIFTOFF_WIND_ENU_MPS, lift_s
+        )
     cases = {}
     for case in CASES:
         r = _fly_case(candidate, case, flight_s)
         cases[case.name] = Figures(
             r.rmse_m, r.actuator_activity_rad_s2, r.saturated_steps / max(r.steps, 1), r.diverged
         )
-    return Result(candidate, liftoff, strong, cases)
+    return Result(candidate, liftoff, strong, margin, cases)
 
 
 def candidates(quick: bool) -> list[Candidate]:
@@ -395,7 +410,7 @@ def format_report(
 ) -> str:
     yardstick = reference(results)
     head = (
-        "| candidate | lift-off drift (9 m/s) | "
+        "| candidate | lift-off drift (9 m/s; at 1.2 omega_c) | "
         + " | ".join(f"{c.name} RMSE (|du|, sat %)" for c in CASES)
         + " | cost | admissible |"
     )
@@ -417,7 +432,8 @@ def format_report(
             )
         mark = " **chosen**" if any(r is c for c in chosen.values()) else ""
         out.append(
-            f"| {r.candidate.label}{mark} | {_mm(r.liftoff_m)} ({_mm(r.strong_liftoff_m)}) | "
+            f"| {r.candidate.label}{mark} | {_mm(r.liftoff_m)} ({_mm(r.strong_liftoff_m)};"
+            f" {_mm(r.margin_liftoff_m)}) | "
             + " | ".join(cells)
             + f" | {cost(r, yardstick):.3g} | {'yes' if r.admissible else 'no'} |"
         )

@@ -43,7 +43,7 @@ class FlatGains:
         integer=True,
     )
     xy_control_rad_s: float = param(
-        6.0,
+        5.0,
         name="FLT_XY_WC",
         minimum=0.1,
         maximum=30.0,
@@ -123,7 +123,7 @@ class FlatGains:
         description="floor of the fractional-term regularisation delta",
     )
     eso_xy_rad_s: float = param(
-        15.0,
+        10.0,
         name="ESO_XY_W",
         minimum=1.0,
         maximum=200.0,

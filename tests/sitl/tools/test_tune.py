@@ -36,7 +36,7 @@ def test_quick_tuning_writes_the_trade_off_the_choice_and_the_margins(tmp_path: 
     # every figure of every candidate is a number of mm (or says the flight diverged)
     for row in candidates:
         cells = row.strip("|").split("|")
-        assert re.fullmatch(r" \d+\.\d\d ", cells[1]), row
+        assert re.fullmatch(r" \d+\.\d\d \(\S+; \S+\) ", cells[1]), row
     # pid_tuned is the yardstick of the cost: exactly 1
     assert any(r.startswith("| pid_tuned x1 att 8 |") and "| 1 |" in r for r in candidates)
     margins = [line for line in report.splitlines() if " ms | " in line]

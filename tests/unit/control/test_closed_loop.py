@@ -55,6 +55,24 @@ def test_feso_beats_ladrc_beats_tuned_pid(profile: str) -> None:
     assert feso.rmse_m < ladrc.rmse_m < pid.rmse_m, order
 
 
+# the figure-eight as CONTROL.md §9 records it before the aided observers (the paper's
+# position-only observers, gains of CONTROL.md §11): the new defaults must be no worse
+POSITION_ONLY_FESO_RMSE_M = {"S1_light": 1.2e-3, "S2_moderate": 3.0e-3, "S3_severe": 4.1e-3}
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_feso_wins_by_the_margins_of_its_issue(profile: str) -> None:
+    """Given each bundled profile, the FESO's RMSE is at most 0.75 x LADRC's (the two share
+    their closed-loop and observer poles: the margin is the finite-time terms'), at most
+    0.15 x the re-tuned PID's, and no worse than the position-only FESO's figure before the
+    aided observers."""
+    feso, ladrc, pid = fly("feso", profile), fly("ladrc", profile), fly("pid_tuned", profile)
+    order = ", ".join(describe(r) for r in (feso, ladrc, pid))
+    assert feso.rmse_m <= 0.75 * ladrc.rmse_m, order
+    assert feso.rmse_m <= 0.15 * pid.rmse_m, order
+    assert feso.rmse_m <= POSITION_ONLY_FESO_RMSE_M[profile], order
+
+
 @pytest.mark.parametrize("profile", PROFILES)
 def test_gusts_really_arrive(profile: str) -> None:
     """The disturbance is really there: the PX4-default cascade, which rejects it worst, is
