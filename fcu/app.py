@@ -59,6 +59,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gusts", default="calm", help="the run's gust profile (log attachment)")
     p.add_argument("--speed", default="1", help="the run's speed (log metadata)")
     p.add_argument(
+        "--sim-param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a SIM_* value the simulator was started with (log metadata; repeatable)",
+    )
+    p.add_argument(
         "--signing-key",
         type=Path,
         default=None,
@@ -205,6 +212,8 @@ def open_flight_log(
         "gusts": args.gusts,
         "gust_profile_sha256": hashlib.sha256(profile.to_json().encode()).hexdigest(),
     }
+    if args.sim_param:  # the true plant, navigation error ... the simulator started with
+        config["sim_params"] = " ".join(args.sim_param)
     if signed:
         config["signing"] = "on"  # never the key nor its file's name
     recorder = Recorder(args.log, metadata=run_metadata(config))

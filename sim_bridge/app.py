@@ -4,6 +4,10 @@
 ``ready`` when the FCU can connect, runs the lockstep loop until SIGINT/SIGTERM, and prints its
 counters on exit. Bad input or a taken port: one sentence on stderr, exit code 2. An FCU that
 died or hung mid-run (its stalls are reported on stderr): one sentence on stderr, exit code 3.
+
+``--param NAME=VALUE`` (repeatable) starts the ``SIM_*`` table with that value, as if it had
+been set on the pad before anything else happened: the true plant's model errors, the
+navigation error, the sensor noise or a steady wind (``SIM_WIND_*``, with ``--gusts calm``).
 """
 
 from __future__ import annotations
@@ -18,16 +22,23 @@ from pathlib import Path
 
 import numpy as np
 
+from sim_bridge import arg_types
 from sim_bridge.common.gc_tuning import settle_after_startup
 from sim_bridge.common.geodesy import LocalTangentPlane
 from sim_bridge.common.params import with_params
 from sim_bridge.common.speed_factor import parse_speed
 from sim_bridge.common.stop_signal import stop_on_signals
-from sim_bridge.environment.gust_profile import GustProfileError, resolve_gust_profile
+from sim_bridge.environment.gust_profile import (
+    CALM_NAMES,
+    GustProfile,
+    GustProfileError,
+    resolve_gust_profile,
+    steady_wind_profile,
+)
 from sim_bridge.hil_server import SIM_COMPONENT_ID, HilServer
 from sim_bridge.plant.vehicle import VehicleParams
 from sim_bridge.sim_core import SimCore
-from sim_bridge.sim_params import SEED_MAX, SEED_PARAM, SimParams
+from sim_bridge.sim_params import SEED_MAX, SEED_PARAM, WIND_PARAMS, SimParams, start_values
 from sim_bridge.wire.ftp_server import FtpServer
 from sim_bridge.wire.link import LOOPBACK, PortInUseError, UdpLink, bind_udp
 from sim_bridge.wire.param_server import ParameterServer
@@ -45,6 +56,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=400.0, help="step rate in Hz")
     p.add_argument("--gusts", default="calm")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--param",
+        type=arg_types.sim_param,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="start with this SIM_* parameter value (repeatable; SIM_SEED is --seed)",
+    )
     p.add_argument("--bind", default=LOOPBACK, help="address to bind (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=None, help="HIL port (default 4560+instance)")
     p.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
@@ -65,6 +84,22 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def start_settings(args: argparse.Namespace) -> tuple[SimParams, GustProfile]:
+    """The ``SIM_*`` table and the gust profile the simulator starts with.
+
+    ``SIM_SEED`` is ``--seed``; each ``--param`` is set as if on the pad before anything else
+    happened, so a ``SIM_WIND_*`` (allowed with ``--gusts calm`` only) starts the steady wind
+    it describes. ValueError or GustProfileError, one sentence, for what cannot start.
+    """
+    start = start_values(args.param, calm_start=args.gusts.strip().lower() in CALM_NAMES)
+    sim_params = with_params(SimParams(), {SEED_PARAM: args.seed, **start})
+    profile = resolve_gust_profile(args.gusts)
+    if any(name in start for name in WIND_PARAMS):
+        w = sim_params
+        profile = steady_wind_profile(w.wind_speed_mps, w.wind_from_deg, w.wind_turbulence_mps)
+    return sim_params, profile
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     stop_requested = stop_on_signals()
@@ -75,14 +110,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"the seed must be >= 0, got {args.seed}")
         if args.seed > SEED_MAX:
             raise ValueError(f"the seed must be at most {SEED_MAX} (SIM_SEED), got {args.seed}")
-        profile = resolve_gust_profile(args.gusts)
+        sim_params, profile = start_settings(args)
         port = args.port if args.port is not None else instance_ports(args.instance).sim
         sock = bind_udp(args.bind, port, "simulator HIL")
     except (GustProfileError, PortInUseError, ValueError) as exc:
         print(f"sim_bridge: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     system_id = args.sysid if args.sysid is not None else 1 + args.instance
-    sim_params = with_params(SimParams(), {SEED_PARAM: args.seed})  # SIM_SEED starts at --seed
     ltp = LocalTangentPlane()
     core = SimCore(
         VehicleParams(), sim_params, profile, args.rate, np.random.default_rng(args.seed)

@@ -18,7 +18,9 @@ or if no answer came for ``FCU_LOST_S`` of wall time (a hung FCU).
 The simulator is component 25 of the vehicle's system: it heartbeats at 1 Hz (wall clock) and
 serves its own parameter table (``SIM_*``), reached by a GCS through the FCU's routing. Setting
 a ``SIM_WIND_*`` parameter replaces the gust profile by the steady wind they describe;
-``SIM_SEED`` restarts the generators (refused in flight by the core's guard).
+``SIM_SEED`` restarts the generators, ``SIM_MASS_SCL`` / ``SIM_DAMP_SCL`` replace the true plant
+and ``SIM_NAV_*`` the navigation error (all four refused in flight by the core's guard); each of
+these is confirmed by a STATUSTEXT saying what now flies.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ from sim_bridge.environment.gust_profile import (
 )
 from sim_bridge.plant.actuators import ActuatorCommands, clamp_commands
 from sim_bridge.sim_core import Observation, SimCore
-from sim_bridge.sim_params import SEED_PARAM, WIND_PARAMS, SimParams
+from sim_bridge.sim_params import NAV_PARAMS, PLANT_PARAMS, SEED_PARAM, WIND_PARAMS, SimParams
 from sim_bridge.wire import hil_codec
 from sim_bridge.wire.codec import layout_of, pack_frame
 from sim_bridge.wire.ftp_server import FtpServer
@@ -287,7 +289,9 @@ class HilServer:
             self._apply_param(reply.changed)
 
     def _apply_param(self, name: str) -> None:
-        """Hand a SIM_* parameter that was set to the core: the wind, the seed or the sensors."""
+        """Hand a SIM_* parameter that was set to the core: the wind, the seed, the true plant,
+        the navigation error or the sensors; the first four are confirmed by STATUSTEXT (one
+        decimal or three at most, so each fits one 50-character STATUSTEXT)."""
         sim = self.params.table(SimParams)
         if name in WIND_PARAMS:
             speed, from_deg, turb = sim.wind_speed_mps, sim.wind_from_deg, sim.wind_turbulence_mps
@@ -298,9 +302,22 @@ class HilServer:
                 mavlink2.MAV_SEVERITY_INFO, f"SIM_WIND: {spd} m/s from {frm} deg, turb {trb} m/s"
             )
         elif name == SEED_PARAM:
-            self.core.reseed(int(sim.seed))
+            self.core.set_params(sim)
             self.status(
                 mavlink2.MAV_SEVERITY_INFO, f"sim: seed {int(sim.seed)}, generators restarted"
+            )
+        elif name in PLANT_PARAMS:
+            self.core.set_params(sim)
+            self.status(
+                mavlink2.MAV_SEVERITY_INFO,
+                f"sim: true plant mass x{sim.mass_scale:.3f}, damping x{sim.damping_scale:.3f}",
+            )
+        elif name in NAV_PARAMS:
+            self.core.set_params(sim)
+            sigma, white = (f"{round(1e3 * v, 1):g}" for v in (sim.nav_sigma_m, sim.nav_white_m))
+            bw = f"{round(sim.nav_bandwidth_rad_s, 2):g}"
+            self.status(
+                mavlink2.MAV_SEVERITY_INFO, f"sim: nav {sigma} mm at {bw} rad/s + {white} mm white"
             )
         else:
             self.core.set_params(sim)

@@ -14,6 +14,11 @@ though a GCS's commands arrive at wall-clock-dependent steps.
 
 :meth:`SimCore.reseed` (SIM_SEED) restarts the generators before lift-off exactly as a core
 built with that seed: a flight flown after it is the flight of a run launched with that seed.
+The true plant is the nominal vehicle with the model errors of ``SIM_MASS_SCL`` and
+``SIM_DAMP_SCL`` (:func:`sim_bridge.plant.vehicle.model_error_plant`); the FCU keeps flying on
+the nominal model. Those two, the navigation error (``SIM_NAV_*``) and the seed are ground
+settings: :meth:`SimCore.set_params` applies them before lift-off only (the parameter server's
+guard, :meth:`SimCore.param_refusal`, refuses them in flight).
 """
 
 from __future__ import annotations
@@ -23,19 +28,33 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim_bridge.common.fast_init import fast_init
+from sim_bridge.common.params import param_values, with_params
 from sim_bridge.common.state import Vec3, VehicleState
 from sim_bridge.environment.gust_profile import GustProfile
 from sim_bridge.environment.gusts import GustModel, WindSample
 from sim_bridge.plant.actuators import ActuatorCommands
 from sim_bridge.plant.dynamics import CoaxialPlant
-from sim_bridge.plant.vehicle import VehicleParams
+from sim_bridge.plant.vehicle import VehicleParams, model_error_plant
 from sim_bridge.sensors.imu import Imu, ImuSample
 from sim_bridge.sensors.navigation import NavigationError
-from sim_bridge.sim_params import SEED_PARAM, SimParams
+from sim_bridge.sim_params import GROUND_ONLY_PARAMS, PLANT_PARAMS, SEED_PARAM, SimParams
 
 USEC_PER_S = 1_000_000
 GROUND_ALT_M = 0.0  # the landing site is flat and at home altitude (the ENU origin)
-SEED_IN_FLIGHT = f"{SEED_PARAM} can only change before lift-off"
+
+
+def in_flight_refusal(name: str) -> str:
+    """Why the ground parameter ``name`` is refused in flight: one sentence naming it."""
+    return f"{name} can only change before lift-off"
+
+
+SEED_IN_FLIGHT = in_flight_refusal(SEED_PARAM)
+
+
+def ground_changes(before: SimParams, after: SimParams) -> tuple[str, ...]:
+    """The ground parameters (seed, true plant, navigation error) that differ, in table order."""
+    old, new = param_values(before), param_values(after)
+    return tuple(name for name in GROUND_ONLY_PARAMS if old[name] != new[name])
 
 
 @fast_init
@@ -74,7 +93,9 @@ class SimCore:
         self._gust_origin_step: int | None = None  # a profile applied in flight starts here
         self._start_generators(rng)
         self.plant = CoaxialPlant(
-            vehicle, VehicleState.hover(start_enu_m, start_yaw_rad), ground_alt_m=GROUND_ALT_M
+            self.true_vehicle,
+            VehicleState.hover(start_enu_m, start_yaw_rad),
+            ground_alt_m=GROUND_ALT_M,
         )
         self.step = 0
         self.liftoff_step: int | None = None  # origin of the flight clock
@@ -90,16 +111,40 @@ class SimCore:
         )
         self.imu = Imu(sim, self._rng_imu, gravity_mps2=self.vehicle.gravity_mps2)
 
+    @property
+    def true_vehicle(self) -> VehicleParams:
+        """The plant flown: the nominal ``vehicle`` with SIM_MASS_SCL and SIM_DAMP_SCL applied."""
+        return model_error_plant(self.vehicle, self.sim.mass_scale, self.sim.damping_scale)
+
     def set_params(self, sim: SimParams) -> None:
-        """New sensor settings (from PARAM_SET); the noise stream continues."""
+        """New settings (from PARAM_SET).
+
+        Sensor noise changes at once and its stream continues. The ground settings only change
+        before lift-off (ValueError in flight; the parameter server's guard refuses them
+        first): a new true plant (SIM_MASS_SCL, SIM_DAMP_SCL) replaces the one resting on the
+        pad, and a new seed or navigation error (SIM_SEED, SIM_NAV_*) restarts every generator
+        from SIM_SEED as :meth:`reseed` does, so the flight is that of a run launched with
+        these parameters.
+        """
+        changed = ground_changes(self.sim, sim)
+        if changed and self.liftoff_step is not None:
+            raise ValueError(in_flight_refusal(changed[0]))
         self.sim = sim
-        self.imu = Imu(sim, self._rng_imu, gravity_mps2=self.vehicle.gravity_mps2)
+        if any(name in PLANT_PARAMS for name in changed):
+            # at rest before lift-off: the same state, flown from now on by the new plant
+            self.plant = CoaxialPlant(
+                self.true_vehicle, self.plant.state, ground_alt_m=GROUND_ALT_M
+            )
+        if any(name not in PLANT_PARAMS for name in changed):
+            self._start_generators(np.random.default_rng(int(sim.seed)))
+        else:
+            self.imu = Imu(sim, self._rng_imu, gravity_mps2=self.vehicle.gravity_mps2)
 
     def param_refusal(self, name: str, value: float) -> str | None:
         """The parameter server's guard: why setting ``name`` is not allowed now, or None."""
         del value
-        if name == SEED_PARAM and self.liftoff_step is not None:
-            return SEED_IN_FLIGHT
+        if name in GROUND_ONLY_PARAMS and self.liftoff_step is not None:
+            return in_flight_refusal(name)
         return None
 
     def reseed(self, seed: int) -> None:
@@ -112,6 +157,7 @@ class SimCore:
         """
         if self.liftoff_step is not None:
             raise ValueError(SEED_IN_FLIGHT)
+        self.sim = with_params(self.sim, {SEED_PARAM: seed})  # SIM_SEED says what flies
         self._start_generators(np.random.default_rng(seed))
 
     def set_gust_profile(self, profile: GustProfile) -> None:

@@ -12,10 +12,17 @@ again, so they describe the wind only since they were last set.
 
 ``SIM_SEED`` starts at the ``--seed`` the simulator was launched with; setting it before
 lift-off restarts every generator as a run launched with that seed (refused in flight).
+
+The true plant's model errors (``SIM_MASS_SCL``, ``SIM_DAMP_SCL``: mass and roll/pitch/yaw rate
+damping over the nominal model the FCU flies on) and the navigation error (``SIM_NAV_*``) are
+*ground* parameters like the seed: set before lift-off (or at start, ``python -m sim_bridge
+--param NAME=VALUE``) they give the flight of a run launched with them; in flight they are
+refused, so a flight is one experiment from lift-off to touchdown.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 from sim_bridge.common.params import param
@@ -26,6 +33,15 @@ WIND_TURBULENCE_PARAM = "SIM_WIND_TURB"
 WIND_PARAMS = (WIND_SPEED_PARAM, WIND_FROM_PARAM, WIND_TURBULENCE_PARAM)
 SEED_PARAM = "SIM_SEED"
 SEED_MAX = 2**31 - 1  # INT32 on the wire (MAV_PARAM_TYPE_INT32)
+NAV_SIGMA_PARAM = "SIM_NAV_SIGMA"
+NAV_BANDWIDTH_PARAM = "SIM_NAV_BW"
+NAV_WHITE_PARAM = "SIM_NAV_WHITE"
+NAV_PARAMS = (NAV_SIGMA_PARAM, NAV_BANDWIDTH_PARAM, NAV_WHITE_PARAM)
+MASS_SCALE_PARAM = "SIM_MASS_SCL"
+DAMPING_SCALE_PARAM = "SIM_DAMP_SCL"
+PLANT_PARAMS = (MASS_SCALE_PARAM, DAMPING_SCALE_PARAM)
+# what a flight is flown with from lift-off to touchdown: refused in flight
+GROUND_ONLY_PARAMS = (SEED_PARAM, *PLANT_PARAMS, *NAV_PARAMS)
 
 
 @dataclass(frozen=True, slots=True)
@@ -56,27 +72,35 @@ class SimParams:
     )
     nav_sigma_m: float = param(
         0.0,
-        name="SIM_NAV_SIGMA",
+        name=NAV_SIGMA_PARAM,
         minimum=0.0,
         maximum=1.0,
         unit="m",
-        description="navigation error: std of the smooth position error per axis (0 = none)",
+        description=(
+            "navigation error: std of the smooth position error per axis (0 = none); before"
+            " lift-off only"
+        ),
     )
     nav_bandwidth_rad_s: float = param(
         2.0,
-        name="SIM_NAV_BW",
+        name=NAV_BANDWIDTH_PARAM,
         minimum=0.01,
         maximum=100.0,
         unit="rad/s",
-        description="navigation error: corner of the 3rd-order forming filter",
+        description=(
+            "navigation error: corner of the 3rd-order forming filter; before lift-off only"
+        ),
     )
     nav_white_m: float = param(
         0.0,
-        name="SIM_NAV_WHITE",
+        name=NAV_WHITE_PARAM,
         minimum=0.0,
         maximum=1.0,
         unit="m",
-        description="navigation error: std of the white position error per axis (0 = none)",
+        description=(
+            "navigation error: std of the white position error per axis and step (0 = none);"
+            " before lift-off only"
+        ),
     )
     stall_timeout_ms: float = param(
         1000.0,
@@ -136,3 +160,46 @@ class SimParams:
         ),
         integer=True,
     )
+    mass_scale: float = param(
+        1.0,
+        name=MASS_SCALE_PARAM,
+        minimum=0.5,
+        maximum=1.5,
+        unit="1",
+        description=(
+            "true mass over the nominal VEH_MASS the FCU flies on (a model error); before"
+            " lift-off only"
+        ),
+    )
+    damping_scale: float = param(
+        1.0,
+        name=DAMPING_SCALE_PARAM,
+        minimum=0.0,
+        maximum=5.0,
+        unit="1",
+        description=(
+            "true roll, pitch and yaw rate damping over the nominal VEH_DAMP_* (a model error);"
+            " before lift-off only"
+        ),
+    )
+
+
+def start_values(assignments: Iterable[tuple[str, float]], *, calm_start: bool) -> dict[str, float]:
+    """The parameters a run starts with (``--param NAME=VALUE``, each already checked against
+    its row), by name.
+
+    ValueError (one sentence naming the parameter) for a name given twice, and for a
+    ``SIM_WIND_*`` unless the run starts calm: their steady wind replaces the gust profile,
+    which a ``--gusts`` profile would contradict.
+    """
+    values: dict[str, float] = {}
+    for name, value in assignments:
+        if name in values:
+            raise ValueError(f"{name} is given twice")
+        values[name] = value
+    wind = [name for name in WIND_PARAMS if name in values]
+    if wind and not calm_start:
+        raise ValueError(
+            f"{wind[0]} replaces the gust profile by a steady wind: it needs --gusts calm"
+        )
+    return values

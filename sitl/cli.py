@@ -40,6 +40,7 @@ from sitl.launch_plan import (
     add_sitl_arguments,
     launch_plan,
     new_log_path,
+    sim_param_values,
 )
 from sitl.launcher import (
     STOP_EXIT_CODES,
@@ -399,6 +400,7 @@ def fly_and_report(
         log_path=plan.log_path,
         outcome=outcome,
         wall_time_s=time.perf_counter() - wall0,
+        sim_params=sim_param_values(args),
     )
     print(format_fly_report(report))
     if args.report is not None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from pathlib import Path
 
 from gcs.fly import FlightOutcome
@@ -27,8 +28,13 @@ def fly_report(
     log_path: Path,
     outcome: FlightOutcome,
     wall_time_s: float,
+    sim_params: Mapping[str, float] | None = None,
 ) -> dict[str, object]:
-    """The JSON report; figures that cannot be computed (no log) are null."""
+    """The JSON report; figures that cannot be computed (no log) are null.
+
+    ``sim_params`` are the ``--sim-param`` values the simulator started with (``sim_params``
+    of the report: the true plant's model errors, the navigation error ...; empty for none).
+    """
     report: dict[str, object] = {"controller": controller}
     plot_path = log_path.with_suffix(".png")
     try:
@@ -58,6 +64,7 @@ def fly_report(
             "gust_profile": gusts,
             "robust": False,
             "rate_hz": rate_hz,
+            "sim_params": dict(sim_params or {}),
             "mission_items_total": outcome.mission_items_total,
             "mission_items_reached": outcome.mission_items_reached,
             "landed": outcome.landed,
@@ -88,6 +95,10 @@ def format_fly_report(report: dict[str, object]) -> str:
         f"  mission           {reached} items reached, "
         f"{'landed' if report['landed'] else 'NOT LANDED'}",
     ]
+    sim_params = report.get("sim_params")
+    if isinstance(sim_params, dict) and sim_params:
+        shown = ", ".join(f"{name} {value:g}" for name, value in sim_params.items())
+        lines.append(f"  simulator         {shown}")
     if "log_error" in report:
         lines.append(f"  no figures: {report['log_error']}")
     else:

@@ -1,8 +1,9 @@
 """What ``mars-sitl run`` and ``fly`` start: their shared options and the launch plan.
 
-The options of a SITL run (timing, controller, gusts, seed, ports, log), the log's file name,
-and the two children's command lines built from them (:func:`launch_plan`). The command line
-(``sitl.cli``) and the benchmark (``sitl.bench``) both start SITL through here.
+The options of a SITL run (timing, controller, gusts, seed, simulator parameters, ports, log),
+the log's file name, and the two children's command lines built from them
+(:func:`launch_plan`). The command line (``sitl.cli``) and the benchmark (``sitl.bench``) both
+start SITL through here.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from pathlib import Path
 from fcu.control.controllers import CONTROLLERS
 from sim_bridge import arg_types
 from sim_bridge.common.speed_factor import parse_speed
+from sim_bridge.environment.gust_profile import CALM_NAMES
+from sim_bridge.sim_params import start_values
 from sim_bridge.wire.ports import VehiclePorts, instance_ports
 
 
@@ -44,6 +47,15 @@ def add_sitl_arguments(
         help=f"gust profile: file, bundled name or calm (default {gusts_default})",
     )
     parser.add_argument("--seed", type=arg_types.seed, default=0)
+    parser.add_argument(
+        "--sim-param",
+        type=arg_types.sim_param,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="start the simulator with this SIM_* parameter (repeatable), e.g. SIM_MASS_SCL=1.05"
+        " (the true plant's mass over the nominal one); SIM_SEED is --seed",
+    )
     parser.add_argument(
         "--gcs-port", type=arg_types.udp_port, default=None, help="GCS link sends here (14550)"
     )
@@ -93,6 +105,17 @@ def new_log_path(log_dir: Path, kind: str, controller: str, seed: int) -> Path:
     raise CliError(f"too many logs named {base} in {log_dir}")
 
 
+def sim_param_values(args: argparse.Namespace) -> dict[str, float]:
+    """The ``--sim-param`` values by name (each checked against the simulator's table by its
+    argparse type); a name given twice, or a steady wind against a ``--gusts`` profile, is a
+    :class:`CliError`."""
+    calm = args.gusts.strip().lower() in CALM_NAMES
+    try:
+        return start_values(getattr(args, "sim_param", []), calm_start=calm)
+    except ValueError as exc:
+        raise CliError(f"--sim-param {exc}") from None
+
+
 @dataclass(frozen=True, slots=True)
 class LaunchPlan:
     """The two child command lines of ``mars-sitl run`` and the banner it prints."""
@@ -109,8 +132,11 @@ def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> La
     """Ports from ``--instance`` unless given one by one; the children get them explicitly.
 
     ``sim_gusts`` starts the simulator with another profile than ``--gusts`` (``fly`` starts it
-    calm and uploads ``--gusts`` over MAVLink FTP); the log still names ``--gusts``.
+    calm and uploads ``--gusts`` over MAVLink FTP); the log still names ``--gusts``. The
+    ``--sim-param`` values go to the simulator (as exact as typed: ``repr`` of the float) and,
+    for the log's metadata, to the FCU.
     """
+    sim_params = sim_param_values(args)
     i = args.instance
     defaults = instance_ports(i)
     ports = VehiclePorts(
@@ -130,6 +156,8 @@ def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> La
         f"--seed={args.seed}",
         f"--port={ports.sim}",
     ]
+    assignments = [f"{name}={value!r}" for name, value in sim_params.items()]
+    sim_args += [f"--param={a}" for a in assignments]
     if args.truth_csv is not None:
         sim_args.append(f"--truth-csv={args.truth_csv}")
     if args.duration is not None:
@@ -158,12 +186,14 @@ def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> La
             f"--gusts={args.gusts}",
             f"--speed={speed}",
         ]
+        fcu_args += [f"--sim-param={a}" for a in assignments]
     banner = (
         f"mars-sitl: vehicle {sysid} (instance {i}), {args.controller}, speed {speed},"
         f" {args.rate:g} Hz\n"
         f"  GCS link  udp 127.0.0.1:{ports.gcs_bind} -> 127.0.0.1:{ports.gcs_remote}\n"
         f"  API link  udp 127.0.0.1:{ports.api_bind} -> 127.0.0.1:{ports.api_remote}\n"
         f"  simulator udp 127.0.0.1:{ports.sim} (HIL lockstep)\n"
+        + (f"  sim params {' '.join(assignments)}\n" if assignments else "")
         + (
             "  signing   on: the GCS and API links sign and require MAVLink 2 signatures\n"
             if getattr(args, "signing_key", None) is not None

@@ -7,6 +7,7 @@ nominal model.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -214,3 +215,24 @@ class VehicleParams:
     @property
     def cyclic_max_rad(self) -> float:
         return math.radians(self.cyclic_max_deg)
+
+
+def model_error_plant(
+    vehicle: VehicleParams, mass_scale: float, damping_scale: float
+) -> VehicleParams:
+    """``vehicle`` with its mass and rotational damping scaled; unchanged at scales of 1.
+
+    The true plant of a model-error experiment (the simulator's ``SIM_MASS_SCL`` and
+    ``SIM_DAMP_SCL``, a sweep draw's ``mass_scale`` and ``damping_scale``): the mass and the
+    roll, pitch and yaw rate damping differ from the nominal model the flight stack flies on.
+    """
+    if mass_scale == 1.0 and damping_scale == 1.0:
+        return vehicle
+    s = damping_scale
+    return dataclasses.replace(
+        vehicle,
+        mass_kg=vehicle.mass_kg * mass_scale,
+        damping_roll_per_s=vehicle.damping_roll_per_s * s,
+        damping_pitch_per_s=vehicle.damping_pitch_per_s * s,
+        damping_yaw_per_s=vehicle.damping_yaw_per_s * s,
+    )

@@ -1,11 +1,12 @@
-"""``mars-sitl run`` port and id plan: PX4 SITL's layout shifted by the instance (§1.2)."""
+"""``mars-sitl run`` port and id plan: PX4 SITL's layout shifted by the instance (§1.2), and
+the simulator parameters it starts with (``--sim-param``)."""
 
 from __future__ import annotations
 
 import pytest
 
 from sim_bridge.wire.ports import VehiclePorts
-from sitl.cli import build_parser, launch_plan
+from sitl.cli import build_parser, launch_plan, main
 
 
 @pytest.mark.parametrize(
@@ -50,3 +51,66 @@ def test_bad_run_options_are_refused(bad: list[str]) -> None:
     with pytest.raises(SystemExit) as exc:
         build_parser().parse_args(["run", *bad])
     assert exc.value.code == 2
+
+
+def test_sim_params_go_to_the_simulator_exactly_and_to_the_log() -> None:
+    """Given --sim-param values, the simulator starts with them (repr: the float typed, bit for
+    bit), the FCU writes them into the log's metadata, and the banner shows them."""
+    args = [
+        "run",
+        "--sim-param=SIM_MASS_SCL=0.9870500527108048",
+        "--sim-param",
+        "SIM_NAV_WHITE=2e-3",
+    ]
+    plan = launch_plan(build_parser().parse_args(args))
+    assert "--param=SIM_MASS_SCL=0.9870500527108048" in plan.sim_args
+    assert "--param=SIM_NAV_WHITE=0.002" in plan.sim_args
+    assert "--sim-param=SIM_MASS_SCL=0.9870500527108048" in plan.fcu_args
+    assert "sim params SIM_MASS_SCL=0.9870500527108048 SIM_NAV_WHITE=0.002" in plan.banner
+    plain = launch_plan(build_parser().parse_args(["run"]))
+    assert not any("param" in a for a in (*plain.sim_args, *plain.fcu_args)), plain
+    assert "sim params" not in plain.banner
+
+
+@pytest.mark.parametrize("command", ["run", "fly"])
+@pytest.mark.parametrize(
+    ("bad", "words"),
+    [
+        ("SIM_FOO=1", "unknown simulator parameter 'SIM_FOO'"),
+        ("SIM_MASS_SCL=nan", "parameter SIM_MASS_SCL must be finite, got nan"),
+        ("SIM_DAMP_SCL=5.5", "parameter SIM_DAMP_SCL = 5.5 is outside [0, 5]"),
+        ("SIM_SEED=3", "SIM_SEED is set by --seed"),
+    ],
+)
+def test_a_bad_sim_param_is_a_usage_error_naming_it(
+    command: str, bad: str, words: str, capsys
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([command, f"--sim-param={bad}"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --sim-param" in err and words in err, err
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [
+        (
+            ["run", "--sim-param=SIM_MASS_SCL=0.9", "--sim-param=SIM_MASS_SCL=1.1"],
+            "--sim-param SIM_MASS_SCL is given twice",
+        ),
+        (
+            ["run", "--gusts=S1_light", "--sim-param=SIM_WIND_SPD=3"],
+            "--sim-param SIM_WIND_SPD replaces the gust profile by a steady wind: it needs"
+            " --gusts calm",
+        ),
+        (["fly", "--sim-param=SIM_WIND_TURB=1"], "SIM_WIND_TURB replaces the gust profile"),
+    ],
+)
+def test_contradicting_sim_params_are_refused_before_anything_starts(
+    argv: list[str], words: str, capsys
+) -> None:
+    assert main(argv) == 2
+    printed = capsys.readouterr()
+    assert words in printed.err and "Traceback" not in printed.err, printed.err
+    assert "mars-sitl: vehicle" not in printed.out, "SITL was started"
