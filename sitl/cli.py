@@ -266,6 +266,8 @@ def run_simulate(args: argparse.Namespace) -> int:
             f"  model errors      mass x{config.mass_scale:.4f}, rotor damping"
             f" x{config.damping_scale:.4f}, navigation {1e3 * config.nav_sigma_m:.2f} mm sigma"
         )
+    if config.nav_pos_noise_sigma_m != 0.0:
+        print(f"  fix noise         {1e3 * config.nav_pos_noise_sigma_m:.2f} mm white per axis")
     if log_path is not None:
         print(f"  log               {log_path}")
     if args.report is not None:
@@ -297,6 +299,8 @@ def open_simulate_log(path: Path, config: SimulationConfig, profile: GustProfile
         "damping_scale": repr(config.damping_scale),
         "nav_sigma_m": repr(config.nav_sigma_m),
     }
+    if config.nav_pos_noise_sigma_m != 0.0:  # a sweep draw's nav_white_sigma_m
+        run["nav_pos_noise_sigma_m"] = repr(config.nav_pos_noise_sigma_m)
     try:
         recorder = Recorder(path, metadata=run_metadata(run))
     except OSError as exc:

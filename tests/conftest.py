@@ -1,10 +1,10 @@
 """Suite-wide settings, and the folders of the suite.
 
 The tests are grouped by what they need: ``unit/`` runs in this process (the fast group:
-``python -m pytest tests/unit``; by role: control, mission, simulator, wire, logs), ``sitl/``
-starts real processes (``flight/``: SITL flown and probed; ``tools/``: the command lines),
-``interop/`` drives stock clients (MAVSDK, MAVProxy) as processes, ``hostile/`` attacks a
-flying vehicle with generated input and through lossy links. The support modules
+``python -m pytest tests/unit``; by role: control, mission, simulator, sweep, wire, logs),
+``sitl/`` starts real processes (``flight/``: SITL flown and probed; ``tools/``: the command
+lines), ``interop/`` drives stock clients (MAVSDK, MAVProxy) as processes, ``hostile/``
+attacks a flying vehicle with generated input and through lossy links. The support modules
 (``sitl_harness``, ``fake_vehicle``, ``lossy_link``, ``numeric_fingerprint``) sit beside this
 file; a few tests reuse the helpers of another group's module (``from test_sitl_e2e import``),
 so this folder and every group's folder are importable.

@@ -14,13 +14,19 @@ A campaign file (``"format": "mars-sweep-campaign", "version": 1``)::
      "ranges": {                         # optional; each a number (fixed) or [low, high]
        "wind_speed_mps": [0, 8], "wind_from_deg": [0, 360], "turbulence_sigma_mps": [0.3, 2],
        "gust_events": [0, 2], "gust_amp_mps": [2, 7], "gust_length_s": [1.5, 4],
-       "mass_scale": [0.95, 1.05], "damping_scale": [0.7, 1.5], "nav_sigma_m": [0, 0.01]},
+       "mass_scale": [0.95, 1.05], "damping_scale": [0.7, 1.5], "nav_sigma_m": [0, 0.01],
+       "nav_white_sigma_m": [0, 0.005]},
      "udp_mission": "short_hop"}          # optional: the mission of --transport udp
 
 Draw ``i`` comes from ``numpy.random.default_rng(SeedSequence([seed, i]))`` alone, so it does
 not depend on the worker, the order or the number of runs; every controller flies the same
 draws (common random numbers: a difference between controllers is not a difference of luck).
 Every refusal is a :class:`CampaignError` whose one sentence names the file and the key.
+
+``nav_sigma_m`` is the smooth navigation error per axis (3rd-order Gauss-Markov, corner
+:data:`~sim_bridge.sensors.navigation.ROBUST_BANDWIDTH_RAD_S`), ``nav_white_sigma_m`` white
+position noise per axis on every fix (one fix per step). A key added later is drawn after all
+the others, so a campaign without it draws exactly what it drew before the key existed.
 """
 
 from __future__ import annotations
@@ -62,6 +68,7 @@ RANGE_KEYS: dict[str, tuple[float, float, float, bool]] = {
     "mass_scale": (1.0, 0.5, 1.5, False),
     "damping_scale": (1.0, 0.0, 5.0, False),
     "nav_sigma_m": (0.0, 0.0, 1.0, False),
+    "nav_white_sigma_m": (0.0, 0.0, 1.0, False),
 }
 TOP_KEYS = {
     "format",
@@ -134,8 +141,9 @@ class RunDraw:
     turbulence_sigma_mps: float
     mass_scale: float
     damping_scale: float
-    nav_sigma_m: float
+    nav_sigma_m: float  # smooth navigation error per axis
     gusts: tuple[GustDraw, ...]
+    nav_white_sigma_m: float = 0.0  # white position noise per axis and fix
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -182,7 +190,19 @@ def draw_run(campaign: Campaign, index: int) -> RunDraw:
                 length_s=length,
             )
         )
-    return RunDraw(index, seed, wind_speed, wind_from, sigma, mass, damping, nav, tuple(gusts))
+    nav_white = uniform("nav_white_sigma_m")  # drawn last: older keys draw as they always did
+    return RunDraw(
+        index,
+        seed,
+        wind_speed,
+        wind_from,
+        sigma,
+        mass,
+        damping,
+        nav,
+        tuple(gusts),
+        nav_white_sigma_m=nav_white,
+    )
 
 
 def gust_profile(draw: RunDraw) -> GustProfile:
@@ -226,6 +246,7 @@ def flight_config(campaign: Campaign, draw: RunDraw, controller: str) -> Simulat
         mass_scale=draw.mass_scale,
         damping_scale=draw.damping_scale,
         nav_sigma_m=draw.nav_sigma_m,
+        nav_pos_noise_sigma_m=draw.nav_white_sigma_m,
     )
 
 

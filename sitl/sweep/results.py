@@ -5,6 +5,9 @@ campaign keeps every row it wrote; a torn last line (the process died mid-write)
 resume. ``DIR/campaign.json`` is the campaign the rows belong to: resuming into a folder that
 holds another campaign's rows is refused rather than mixed. Floats are written with ``repr`` so
 a row read back is the row written, bit for bit.
+
+A rows file written before the ``nav_white_sigma_m`` column existed is still read (the column
+reads 0.0: such a campaign could not draw it) and resumed in its own layout.
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ class RunRow:
     mass_scale: float
     damping_scale: float
     nav_sigma_m: float
+    nav_white_sigma_m: float
     transport: str
     status: str  # ok / diverged / failed
     reason: str
@@ -75,6 +79,7 @@ def run_row(
         mass_scale=draw.mass_scale,
         damping_scale=draw.damping_scale,
         nav_sigma_m=draw.nav_sigma_m,
+        nav_white_sigma_m=draw.nav_white_sigma_m,
         transport=transport,
         status=str(outcome["status"]),
         reason=str(outcome.get("reason", "")),
@@ -95,6 +100,10 @@ def _figure(value: object) -> float | None:
 
 FIELDS = tuple(f.name for f in dataclasses.fields(RunRow))
 _TYPES = {f.name: f.type for f in dataclasses.fields(RunRow)}
+# the columns added since the first rows files, and the value their rows read as
+_ADDED = {"nav_white_sigma_m": 0.0}
+FIELDS_BEFORE_NAV_WHITE = tuple(f for f in FIELDS if f not in _ADDED)
+LAYOUTS = (FIELDS, FIELDS_BEFORE_NAV_WHITE)
 
 
 def _cell(value: object) -> str:
@@ -105,17 +114,28 @@ def _cell(value: object) -> str:
     return str(value)
 
 
-def row_line(row: RunRow) -> str:
-    """The CSV line of ``row`` (with its newline)."""
+def row_line(row: RunRow, fields: tuple[str, ...] = FIELDS) -> str:
+    """The CSV line of ``row`` (with its newline) in the column layout ``fields``."""
+    dropped = [f for f in FIELDS if f not in fields and getattr(row, f) != _ADDED[f]]
+    if dropped:  # never silently: an older layout cannot hold what this row drew
+        raise ResultsError(f"row {row.run_id}: an older rows file has no column {dropped[0]}")
     buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerow([_cell(getattr(row, f)) for f in FIELDS])
+    csv.writer(buf, lineterminator="\n").writerow([_cell(getattr(row, f)) for f in fields])
     return buf.getvalue()
 
 
-def header_line() -> str:
+def header_line(fields: tuple[str, ...] = FIELDS) -> str:
     buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerow(FIELDS)
+    csv.writer(buf, lineterminator="\n").writerow(fields)
     return buf.getvalue()
+
+
+def rows_layout(text: str) -> tuple[str, ...]:
+    """The column layout of a rows file's text: its header's (the current one when empty)."""
+    header = next(csv.reader(io.StringIO(text)), None)
+    if header is None:
+        return FIELDS
+    return next((layout for layout in LAYOUTS if tuple(header) == layout), tuple(header))
 
 
 def _parse_cell(name: str, text: str) -> object:
@@ -133,14 +153,16 @@ def parse_rows(text: str, name: str) -> list[RunRow]:
     header = next(reader, None)
     if header is None:
         return []
-    if tuple(header) != FIELDS:
+    fields = tuple(header)
+    if fields not in LAYOUTS:
         raise ResultsError(f"{name}: not a results file of this version (header differs)")
     rows = []
     for line_no, cells in enumerate(reader, start=2):
         try:
-            if len(cells) != len(FIELDS):
-                raise ValueError(f"{len(cells)} fields instead of {len(FIELDS)}")
-            row = RunRow(**{f: _parse_cell(f, c) for f, c in zip(FIELDS, cells)})  # type: ignore[arg-type]
+            if len(cells) != len(fields):
+                raise ValueError(f"{len(cells)} fields instead of {len(fields)}")
+            values = {**_ADDED, **{f: _parse_cell(f, c) for f, c in zip(fields, cells)}}
+            row = RunRow(**values)  # type: ignore[arg-type]
             if row.status not in STATUSES:
                 raise ValueError(f"status {row.status!r}")
         except ValueError as exc:
@@ -196,6 +218,7 @@ class ResultsFile:
             self._claim(campaign)
             existing = _complete_text(self.path) if self.path.exists() else ""
             self.rows = unique_rows(parse_rows(existing, str(self.path)))
+            self.fields = rows_layout(existing)  # appended rows keep the file's own layout
             # held open across appends and closed by close() / __exit__
             self._stream: IO[str] = open(self.path, "a", encoding="utf-8", newline="")  # noqa: SIM115
             if not existing:
@@ -226,7 +249,7 @@ class ResultsFile:
 
     def append(self, row: RunRow) -> None:
         """Write ``row`` now: flushed to the disk before this returns."""
-        self._write(row_line(row))
+        self._write(row_line(row, self.fields))
         self.rows.append(row)
 
     def close(self) -> None:

@@ -8,7 +8,10 @@ its nanny; a task that keeps killing workers ends as a failed row.
 
 Transports: ``inprocess`` flies :func:`sitl.simulation.simulate` inside the worker (the fast
 path); ``udp`` runs ``mars-sitl fly`` as real SITL processes on ports picked free on
-127.0.0.1 by the worker, so two workers never collide.
+127.0.0.1 by the worker, so two workers never collide. Both fly the same experiment: over udp
+the draw's model errors and navigation error are the simulator's parameters at start
+(:func:`udp_sim_params`), so its true plant and navigation error are those of the in-process
+flight (statistically: the two draw their noise from different streams).
 """
 
 from __future__ import annotations
@@ -26,6 +29,16 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+from sim_bridge.common.params import param_specs
+from sim_bridge.sensors.navigation import ROBUST_BANDWIDTH_RAD_S
+from sim_bridge.sim_params import (
+    DAMPING_SCALE_PARAM,
+    MASS_SCALE_PARAM,
+    NAV_BANDWIDTH_PARAM,
+    NAV_SIGMA_PARAM,
+    NAV_WHITE_PARAM,
+    SimParams,
+)
 from sim_bridge.wire.ports import free_udp_ports
 from sitl.simulation import simulate
 from sitl.sweep.campaign import (
@@ -43,8 +56,13 @@ TRANSPORTS = ("inprocess", "udp")
 CONNECT_TIMEOUT_S = 60.0  # starting K worker processes that import numpy/scipy on 2 loaded cores
 DEFAULT_CAMPAIGN_TIMEOUT_S = 24 * 3600.0
 UDP_FLIGHT_TIMEOUT_S = 300.0  # wall seconds for one SITL flight of a short mission
-UDP_NOT_APPLIED = ("mass_scale", "damping_scale", "nav_sigma_m")
-NOMINAL = {"mass_scale": 1.0, "damping_scale": 1.0, "nav_sigma_m": 0.0}
+# the draw's values that the udp transport hands to the simulator: draw field, SIM_* parameter
+UDP_SIM_PARAMS = (
+    ("mass_scale", MASS_SCALE_PARAM),
+    ("damping_scale", DAMPING_SCALE_PARAM),
+    ("nav_sigma_m", NAV_SIGMA_PARAM),  # smooth, through the in-process runner's forming filter
+    ("nav_white_sigma_m", NAV_WHITE_PARAM),  # white on every step: the in-process fix noise
+)
 ROOT = Path(__file__).resolve().parents[2]
 # the workers' sampling profiler (every 10 ms) and GIL monitor cost CPU that the flights need
 # on a small machine; nothing here reads their output
@@ -117,6 +135,24 @@ def fly_in_process(campaign: Campaign, draw: RunDraw, controller: str) -> dict:
     return outcome
 
 
+def udp_sim_params(draw: RunDraw) -> dict[str, float]:
+    """The simulator parameters that make a SITL flight the draw's in-process experiment.
+
+    Only the values that differ from the simulator's defaults (a nominal draw starts the
+    simulator as it always did); a smooth navigation error takes the forming filter's corner
+    of the in-process runner (:func:`sitl.simulation.simulate`), whatever SIM_NAV_BW's default.
+    """
+    defaults = {spec.name: spec.default for spec in param_specs(SimParams)}
+    values = {
+        name: getattr(draw, field)
+        for field, name in UDP_SIM_PARAMS
+        if getattr(draw, field) != defaults[name]
+    }
+    if NAV_SIGMA_PARAM in values:
+        values[NAV_BANDWIDTH_PARAM] = ROBUST_BANDWIDTH_RAD_S
+    return values
+
+
 def udp_fly_args(campaign: Campaign, draw: RunDraw, controller: str, gusts: Path) -> list[str]:
     """``mars-sitl fly`` arguments of one run (ports are added by the caller)."""
     args = ["fly"] if campaign.udp_mission is None else ["fly", campaign.udp_mission]
@@ -126,13 +162,8 @@ def udp_fly_args(campaign: Campaign, draw: RunDraw, controller: str, gusts: Path
         f"--controller={controller}",
         f"--seed={draw.seed}",
         f"--rate={campaign.rate_hz:g}",
+        *(f"--sim-param={name}={value!r}" for name, value in udp_sim_params(draw).items()),
     ]
-
-
-def not_applied_note(draw: RunDraw) -> str:
-    """The draws SITL cannot take (its plant is the simulator's nominal one), said in the row."""
-    off = [k for k in UDP_NOT_APPLIED if getattr(draw, k) != NOMINAL[k]]
-    return f"udp transport: {', '.join(off)} not applied" if off else ""
 
 
 def fly_udp(campaign: Campaign, draw: RunDraw, controller: str) -> dict:
@@ -172,7 +203,7 @@ def fly_udp(campaign: Campaign, draw: RunDraw, controller: str) -> dict:
                 "reason": f"SITL flight still running after {UDP_FLIGHT_TIMEOUT_S + 60:g} s",
             }
         report = json.loads(report_path.read_text()) if report_path.exists() else {}
-    notes = [not_applied_note(draw)]
+    notes = []
     if "log_error" in report:
         notes.append(f"no tracking figures: {report['log_error']}")
     if done.returncode != 0 or not report:

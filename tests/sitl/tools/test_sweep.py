@@ -12,12 +12,15 @@ import dataclasses
 import json
 import os
 import signal
+import subprocess
 import time
 from pathlib import Path
 
 import pytest
-from sitl_harness import HOP_PLAN
+from sitl_harness import HOP_PLAN, mars_sitl_command
+from test_sim_ground_params import flown_plant
 
+from sim_bridge.wire.ports import free_udp_ports
 from sitl.cli import main
 from sitl.sweep.campaign import CampaignError, draw_run, load_campaign, run_id
 from sitl.sweep.cli import SUMMARY_PLOT, write_summary
@@ -244,15 +247,26 @@ def test_unreadable_campaign_and_bad_out_are_refused(tmp_path: Path, capsys) -> 
 
 
 UDP_FLIGHT_BUDGET_S = 45.0  # one hop of ~20 s simulated at --speed max: ~12 s wall when idle
+UDP_MASS_SCALE = 0.9  # fixed, so the log can show it: 10 % off the nominal hover thrust
+UDP_WHITE_M = 5e-5  # the robustness case's white navigation error (FESO stands it)
 
 
-def test_udp_transport_flies_real_sitl_and_says_what_it_did_not_apply(
+def test_udp_transport_flies_the_draw_as_real_sitl_with_its_model_errors(
     client, tmp_path: Path
 ) -> None:
+    """Given a draw with a lighter true plant, scaled damping and smooth and white navigation
+    error, when it is flown over udp, then the row notes nothing left out, and the re-fly
+    command flies the same flight, whose log shows the simulator flew that plant and noise."""
     plan = tmp_path / "hop.plan"
     plan.write_text(json.dumps(HOP_PLAN))
     doc = {**campaign_doc(3), "controllers": ["feso"], "draws": 1, "udp_mission": str(plan)}
-    doc["ranges"] = {**doc["ranges"], "wind_speed_mps": [0.0, 2.0], "gust_events": 0}
+    doc["ranges"] = {
+        **doc["ranges"],
+        "wind_speed_mps": [0.0, 2.0],
+        "gust_events": 0,
+        "mass_scale": UDP_MASS_SCALE,
+        "nav_white_sigma_m": UDP_WHITE_M,
+    }
     file = write_campaign(tmp_path / "udp.json", doc)
     wall0 = time.perf_counter()
     results, submitted = fly(
@@ -262,13 +276,46 @@ def test_udp_transport_flies_real_sitl_and_says_what_it_did_not_apply(
     (row,) = results.rows
     assert submitted == 1 and row.transport == "udp"
     assert row.status == "ok", f"{row.status}: {row.reason} after {wall:.1f} s"
+    assert row.reason == "", row.reason  # every drawn value was applied
+    assert (row.mass_scale, row.nav_white_sigma_m) == (UDP_MASS_SCALE, UDP_WHITE_M)
+    assert 0.7 <= row.damping_scale <= 1.5 and 0.0 < row.nav_sigma_m <= 0.01, row
     # the figures come from the flight's MCAP log (truth against the FCU's reference): a hop
-    # of 5 m in at most 2 m/s of wind is flown within centimetres by FESO
+    # of 5 m in at most 2 m/s of wind with 1 cm of navigation error, flown within centimetres
     assert row.rmse_m is not None and 0.0 < row.rmse_m < 0.2, (row.rmse_m, row.reason)
     assert row.max_error_m is not None and row.rmse_m <= row.max_error_m < 1.0, row
-    assert "mass_scale, damping_scale, nav_sigma_m not applied" in row.reason, row.reason
     assert row.refly.startswith(f"mars-sitl fly {plan} --gusts="), row.refly
     assert Path(row.refly.split("--gusts=")[1].split()[0]).is_file()
+    for param in (
+        f"SIM_MASS_SCL={UDP_MASS_SCALE!r}",
+        f"SIM_DAMP_SCL={row.damping_scale!r}",
+        f"SIM_NAV_SIGMA={row.nav_sigma_m!r}",
+        "SIM_NAV_BW=2.0",
+        f"SIM_NAV_WHITE={UDP_WHITE_M!r}",
+    ):
+        assert f"--sim-param={param}" in row.refly.split(), (param, row.refly)
+
+    # the re-fly, with its log kept: the same flight, and the simulator flew the draw's plant
+    report = tmp_path / "refly.json"
+    ports = free_udp_ports(5)
+    names = ("--sim-port", "--gcs-bind-port", "--gcs-port", "--api-bind-port", "--api-port")
+    command = mars_sitl_command(
+        *row.refly.split()[1:],
+        f"--report={report}",
+        f"--log-dir={tmp_path / 'refly'}",
+        *(f"{name}={port}" for name, port in zip(names, ports, strict=True)),
+    )
+    done = subprocess.run(
+        command, capture_output=True, text=True, timeout=UDP_FLIGHT_BUDGET_S, check=False
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    again = json.loads(report.read_text())
+    assert (again["rmse_m"], again["max_error_m"]) == (row.rmse_m, row.max_error_m)
+    assert again["sim_params"]["SIM_MASS_SCL"] == UDP_MASS_SCALE, again["sim_params"]
+    flown = flown_plant(Path(again["log_path"]), hover_window_s=None)
+    assert f"SIM_MASS_SCL={UDP_MASS_SCALE!r}" in flown.sim_params, flown
+    # the FCU's nominal model commands u1 = g_m x mass scale to carry the lighter vehicle
+    assert flown.hover_u1_over_g == pytest.approx(UDP_MASS_SCALE, rel=0.03), flown
+    assert flown.white_nav_sigma_m == pytest.approx(UDP_WHITE_M, rel=0.15), flown
 
 
 def test_diverged_and_crashed_flights_are_rows_with_their_reason(client, tmp_path: Path) -> None:
