@@ -40,6 +40,7 @@ from sitl.launch_plan import (
     add_sitl_arguments,
     launch_plan,
     new_log_path,
+    sim_param_values,
 )
 from sitl.launcher import (
     STOP_EXIT_CODES,
@@ -265,6 +266,8 @@ def run_simulate(args: argparse.Namespace) -> int:
             f"  model errors      mass x{config.mass_scale:.4f}, rotor damping"
             f" x{config.damping_scale:.4f}, navigation {1e3 * config.nav_sigma_m:.2f} mm sigma"
         )
+    if config.nav_pos_noise_sigma_m != 0.0:
+        print(f"  fix noise         {1e3 * config.nav_pos_noise_sigma_m:.2f} mm white per axis")
     if log_path is not None:
         print(f"  log               {log_path}")
     if args.report is not None:
@@ -296,6 +299,8 @@ def open_simulate_log(path: Path, config: SimulationConfig, profile: GustProfile
         "damping_scale": repr(config.damping_scale),
         "nav_sigma_m": repr(config.nav_sigma_m),
     }
+    if config.nav_pos_noise_sigma_m != 0.0:  # a sweep draw's nav_white_sigma_m
+        run["nav_pos_noise_sigma_m"] = repr(config.nav_pos_noise_sigma_m)
     try:
         recorder = Recorder(path, metadata=run_metadata(run))
     except OSError as exc:
@@ -399,6 +404,7 @@ def fly_and_report(
         log_path=plan.log_path,
         outcome=outcome,
         wall_time_s=time.perf_counter() - wall0,
+        sim_params=sim_param_values(args),
     )
     print(format_fly_report(report))
     if args.report is not None:
