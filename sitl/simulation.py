@@ -32,7 +32,7 @@ from sim_bridge.environment.gust_profile import GustProfile
 from sim_bridge.environment.gusts import GustModel, WindSample
 from sim_bridge.plant.actuators import ActuatorCommands, clamp_commands
 from sim_bridge.plant.dynamics import CoaxialPlant, trimmed_hover
-from sim_bridge.plant.vehicle import VehicleParams
+from sim_bridge.plant.vehicle import VehicleParams, model_error_plant
 from sim_bridge.sensors.imu import Imu
 from sim_bridge.sensors.measurement_noise import (
     MeasurementNoise,
@@ -145,22 +145,6 @@ def robust_plant(vehicle: VehicleParams) -> VehicleParams:
     return dataclasses.replace(
         vehicle,
         actuator_lag_s=ROBUST_ACTUATOR_LAG_S,
-        damping_roll_per_s=vehicle.damping_roll_per_s * s,
-        damping_pitch_per_s=vehicle.damping_pitch_per_s * s,
-        damping_yaw_per_s=vehicle.damping_yaw_per_s * s,
-    )
-
-
-def model_error_plant(
-    vehicle: VehicleParams, mass_scale: float, damping_scale: float
-) -> VehicleParams:
-    """``vehicle`` with its mass and rotational damping scaled; unchanged at scales of 1."""
-    if mass_scale == 1.0 and damping_scale == 1.0:
-        return vehicle
-    s = damping_scale
-    return dataclasses.replace(
-        vehicle,
-        mass_kg=vehicle.mass_kg * mass_scale,
         damping_roll_per_s=vehicle.damping_roll_per_s * s,
         damping_pitch_per_s=vehicle.damping_pitch_per_s * s,
         damping_yaw_per_s=vehicle.damping_yaw_per_s * s,

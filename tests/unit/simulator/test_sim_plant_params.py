@@ -120,9 +120,8 @@ def test_the_model_error_plant_scales_mass_and_rate_damping_only(
     for f in dataclasses.fields(VehicleParams):
         if f.name not in scaled:
             assert getattr(true, f.name) == getattr(NOMINAL, f.name), f.name
-    # the in-process runner's true plant is the same one (its model_error_plant is to become
-    # this function: until then the two must not drift apart)
-    assert simulation.model_error_plant(NOMINAL, mass, damping) == true
+    # the in-process runner builds its true plant with this same function
+    assert simulation.model_error_plant is model_error_plant
 
 
 def test_the_defaults_fly_the_nominal_plant_itself() -> None:
