@@ -411,12 +411,13 @@ def format_report(
     yardstick = reference(results)
     head = (
         "| candidate | lift-off drift (9 m/s; at 1.2 omega_c) | "
-        + " | ".join(f"{c.name} RMSE (|du|, sat %)" for c in CASES)
+        + " | ".join(f"{c.name} RMSE (activity, sat %)" for c in CASES)
         + " | cost | admissible |"
     )
     out = [
-        "Figures in mm; |du| = actuator activity in rad/s^2; sat = saturated steps; cost ="
-        " geometric mean of the figures over pid_tuned's (lower is better).",
+        "Figures in mm; activity = actuator activity (mean per-step change of u2, u3) in"
+        " rad/s^2; sat = saturated steps; cost = geometric mean of the figures over"
+        " pid_tuned's (lower is better).",
         "",
         head,
         "|---" * (len(CASES) + 4) + "|",

@@ -94,8 +94,13 @@ def parse(doc: dict):
 
 
 def test_the_bundled_campaign_draws_what_it_always_drew() -> None:
-    assert draw_run(load_campaign("controllers_default_mission"), 7) == BUNDLED_DRAW_7
+    """The bundled campaign gained a white-noise range: its draw comes after every other key,
+    so every value drawn before is the same (numpy's Generator draws the same doubles on any
+    machine) and the new one lies in its range."""
+    drawn = draw_run(load_campaign("controllers_default_mission"), 7)
+    assert dataclasses.replace(drawn, nav_white_sigma_m=0.0) == BUNDLED_DRAW_7
     assert BUNDLED_DRAW_7.nav_white_sigma_m == 0.0
+    assert 0.0 <= drawn.nav_white_sigma_m <= 0.005
 
 
 def test_the_white_noise_key_is_drawn_after_the_others_and_changes_nothing_else() -> None:
