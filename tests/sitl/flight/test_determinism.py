@@ -52,6 +52,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+# run as a script (--record, --compare) neither the repository nor the support modules beside
+# tests/conftest.py are on the path pytest gives: both are appended, the repository first, so
+# that the folder tests/sitl never stands in for the sitl package
+for _folder in Path(__file__).resolve().parents[3], Path(__file__).resolve().parents[2]:
+    if str(_folder) not in sys.path:
+        sys.path.append(str(_folder))
 from numeric_fingerprint import numeric_fingerprint
 from sitl_harness import HOP_PLAN, SitlPorts
 
