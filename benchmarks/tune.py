@@ -256,28 +256,24 @@ def evaluate(args: tuple[Candidate, float]) -> Result:
     candidate, flight_s = args
     lift_s = min(LIFTOFF_S, max(flight_s, 1.0))
     is_pid = candidate.controller.startswith("pid")
-    liftoff = wind_step_in_hover(
-        candidate.controller,
-        candidate.flat_gains(),
-        LIFTOFF_WIND_ENU_MPS,
-        lift_s,
-        pid_gains=pid_gains(candidate) if is_pid else None,
-    )
-    strong = wind_step_in_hover(
-        candidate.controller,
-        candidate.flat_gains(),
-        STRONG_LIFTOFF_WIND_ENU_MPS,
-        lift_s,
-        pid_gains=pid_gains(candidate) if is_pid else None,
-    )
+
+    def drift(design: Candidate, wind: tuple[float, float, float]) -> float:
+        return wind_step_in_hover(
+            design.controller,
+            design.flat_gains(),
+            wind,
+            lift_s,
+            pid_gains=pid_gains(design) if is_pid else None,
+        )
+
+    liftoff = drift(candidate, LIFTOFF_WIND_ENU_MPS)
+    strong = drift(candidate, STRONG_LIFTOFF_WIND_ENU_MPS)
     margin = 0.0
     if not is_pid:
         faster = dataclasses.replace(
             candidate, xy_control_rad_s=BANDWIDTH_MARGIN * candidate.xy_control_rad_s
         )
-        margin = wind_step_in_hover(
-            candidate.controller, faster.flat_gains(), LIFTOFF_WIND_ENU_MPS, lift_s
-        )
+        margin = drift(faster, LIFTOFF_WIND_ENU_MPS)
     cases = {}
     for case in CASES:
         r = _fly_case(candidate, case, flight_s)

@@ -87,6 +87,20 @@ class Sitl:
         return self.process.returncode
 
 
+def run_study(script: str, out: Path, timeout_s: float, *args: str) -> subprocess.CompletedProcess:
+    """Run ``benchmarks/<script> --quick --out OUT`` from the repository root; the caller
+    checks the exit code and the files (``timeout_s`` raises TimeoutExpired, a failure)."""
+    repo = Path(__file__).resolve().parents[1]
+    return subprocess.run(
+        [sys.executable, str(repo / "benchmarks" / script), "--quick", "--out", str(out), *args],
+        cwd=repo,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        check=False,
+    )
+
+
 def mars_sitl_command(*args: str) -> list[str]:
     return [sys.executable, "-m", "sitl.cli", *args]
 

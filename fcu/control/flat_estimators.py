@@ -69,6 +69,13 @@ def _observer(
     return ExtendedStateObserver(design)
 
 
+def _innovations(
+    *observers: ExtendedStateObserver,
+) -> tuple[float, float, float, float]:
+    x, y, z, yaw = (o.innovation for o in observers)
+    return x, y, z, yaw
+
+
 class PositionOnlyEstimator:
     """FLT_OBS_SRC = 0: extended state observers on position and yaw alone (the paper)."""
 
@@ -98,12 +105,7 @@ class PositionOnlyEstimator:
 
     def innovations(self) -> tuple[float, float, float, float]:
         """This step's x, y, z, yaw innovations: fix minus prediction (m, m, m, rad)."""
-        return (
-            self.obs_x.innovation,
-            self.obs_y.innovation,
-            self.obs_z.innovation,
-            self.obs_yaw.innovation,
-        )
+        return _innovations(self.obs_x, self.obs_y, self.obs_z, self.obs_yaw)
 
     def yaw(self, nav: VehicleState) -> Chain3:
         q = self.obs_yaw.correct(nav.euler_rad[2])
@@ -288,12 +290,7 @@ class AidedEstimator:
     def innovations(self) -> tuple[float, float, float, float]:
         """This step's x, y, z disturbance innovations (measured minus predicted w, m/s^2)
         and the yaw-rate innovation (rad/s)."""
-        return (
-            self.dist_x.innovation,
-            self.dist_y.innovation,
-            self.dist_z.innovation,
-            self.obs_yaw.innovation,
-        )
+        return _innovations(self.dist_x, self.dist_y, self.dist_z, self.obs_yaw)
 
     def yaw(self, nav: VehicleState) -> Chain3:
         q = self.obs_yaw.correct(nav.euler_rate_rad_s[2])

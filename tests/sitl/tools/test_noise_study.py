@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import math
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from sitl_harness import run_study
 
-REPO = Path(__file__).resolve().parents[3]
 STUDY_TIMEOUT_S = 120.0  # the quick subset is 8 flights of 2.5 s: a few seconds on 2 cores
 
 pytestmark = pytest.mark.timeout(180)
@@ -18,14 +16,7 @@ pytestmark = pytest.mark.timeout(180)
 
 def test_quick_study_writes_a_finite_table_and_a_plot(tmp_path: Path) -> None:
     out = tmp_path / "study"
-    done = subprocess.run(
-        [sys.executable, str(REPO / "benchmarks" / "noise_study.py"), "--quick", "--out", str(out)],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=STUDY_TIMEOUT_S,
-        check=False,
-    )
+    done = run_study("noise_study.py", out, STUDY_TIMEOUT_S)
     assert done.returncode == 0, done.stderr
     table = (out / "noise_study.md").read_text(encoding="utf-8")
     png = (out / "noise_study.png").read_bytes()

@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from sitl_harness import run_study
 
-REPO = Path(__file__).resolve().parents[3]
 TUNE_TIMEOUT_S = 150.0  # the quick sweep is 3 candidates of 3 s flights: seconds on 2 cores
 
 pytestmark = pytest.mark.timeout(200)
@@ -17,14 +15,7 @@ pytestmark = pytest.mark.timeout(200)
 
 def test_quick_tuning_writes_the_trade_off_the_choice_and_the_margins(tmp_path: Path) -> None:
     out = tmp_path / "tune"
-    done = subprocess.run(
-        [sys.executable, str(REPO / "benchmarks" / "tune.py"), "--quick", "--out", str(out)],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=TUNE_TIMEOUT_S,
-        check=False,
-    )
+    done = run_study("tune.py", out, TUNE_TIMEOUT_S)
     assert done.returncode == 0, done.stderr
     report = (out / "tuning.md").read_text(encoding="utf-8")
     png = (out / "tuning.png").read_bytes()
@@ -38,7 +29,10 @@ def test_quick_tuning_writes_the_trade_off_the_choice_and_the_margins(tmp_path: 
         cells = row.strip("|").split("|")
         assert re.fullmatch(r" \d+\.\d\d \(\S+; \S+\) ", cells[1]), row
     # pid_tuned is the yardstick of the cost: exactly 1
-    assert any(r.startswith("| pid_tuned x1 att 8 |") and "| 1 |" in r for r in candidates)
+    assert any(
+        re.match(r"\| pid_tuned x1 att 8( \*\*chosen\*\*)? \|", r) and "| 1 |" in r
+        for r in candidates
+    ), report
     margins = [line for line in report.splitlines() if " ms | " in line]
     assert margins, report
     for line in margins:
