@@ -202,7 +202,12 @@ class SimCore:
             time_usec=time_usec,
             truth=truth,
             nav=self.navigation.measure(t_s, truth),
-            imu=self.imu.measure(truth, acc, time_usec),
+            # the IMU's noise runs on the flight clock, as the gusts do: the steps spent on the
+            # pad before lift-off depend on the wall clock (how soon the mission starts), so
+            # noise drawn there would shift every later draw and the same seed would not give
+            # the same flight; the controller that reads the accelerometer flies only from the
+            # lift-off on. On the pad the samples are the truth.
+            imu=self.imu.measure(truth, acc, time_usec, noisy=self.liftoff_step is not None),
             acc_enu_mps2=acc,
             wind=wind,
         )

@@ -68,12 +68,15 @@ class Imu:
         self._next = 0
         self.samples = 0
 
-    def measure(self, state: VehicleState, acc_enu_mps2: Vec3, time_usec: int) -> ImuSample:
-        """The sample of the true ``state`` with ENU acceleration ``acc_enu_mps2``."""
+    def measure(
+        self, state: VehicleState, acc_enu_mps2: Vec3, time_usec: int, *, noisy: bool = True
+    ) -> ImuSample:
+        """The sample of the true ``state`` with ENU acceleration ``acc_enu_mps2``; with
+        ``noisy`` False the truth, and nothing is drawn."""
         euler = state.euler_rad
         fx, fy, fz = specific_force_frd_mps2(euler, acc_enu_mps2, self.gravity_mps2)
         wx, wy, wz = rates_flu_to_frd(euler_rates_to_body_rates_flu(euler, state.euler_rate_rad_s))
-        n = self._noise_row() if self._noisy else _ZERO_ROW
+        n = self._noise_row() if self._noisy and noisy else _ZERO_ROW
         self.samples += 1
         return ImuSample(
             time_usec, (fx + n[0], fy + n[1], fz + n[2]), (wx + n[3], wy + n[4], wz + n[5])
