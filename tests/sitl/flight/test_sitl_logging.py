@@ -196,7 +196,10 @@ def test_same_seed_same_truth_and_controller_messages(tmp_path: Path) -> None:
         first, second = (_flight_payloads(p, topic) for p in paths)
         assert len(first) > 4000, (topic, len(first))
         n = min(len(first), len(second))
-        assert first[:n] == second[:n], topic
+        # the first differing message, not the lists (pytest's diff of 40 000 dicts takes
+        # minutes)
+        mismatch = next((k for k in range(n) if first[k] != second[k]), None)
+        assert mismatch is None, (topic, mismatch, first[mismatch], second[mismatch])
         # the controller records stop at touchdown + disarm, within a second of it
         assert first[n - 1]["t_s"] >= touchdown_s - 1.0, (topic, first[n - 1]["t_s"])
 
