@@ -1,9 +1,11 @@
 """The flatness-based controllers: FESO + backstepping/sliding mode, and the LADRC baseline.
 
-Both share the flat inversion, the thrust prefilter, the d_known feed-forward and the
-saturation handling (CONTROL.md §3-§7); they differ only in the observer's fractional term,
-the sliding term and the pole pattern of the linear law. Channels are stepped yaw first (its
-acceleration enters d_known), then z (it sets the thrust), then xy.
+Both share the flat inversion, the thrust prefilter, the d_known feed-forward, the saturation
+handling (CONTROL.md §3-§7), the estimator (``flat_estimators``: position-only or aided, by
+FLT_OBS_SRC) and the linear law with its closed-loop poles (``flat_gains``: one control
+bandwidth per channel); they differ only in the finite-time terms, the observers' fractional
+injection and the law's sliding term. Channels are stepped yaw first (its acceleration enters
+d_known), then z (it sets the thrust), then xy.
 """
 
 from __future__ import annotations

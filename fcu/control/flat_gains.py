@@ -11,7 +11,9 @@ from sim_bridge.common.params import param
 
 @dataclass(frozen=True, slots=True)
 class FlatGains:
-    """Gains of the flatness-based controllers; defaults are the recommended ones of §11."""
+    """Gains of the flatness-based controllers. The defaults come from ``benchmarks/tune.py``
+    (docs/gain_design.md); the paper's configuration of CONTROL.md §11 is
+    :func:`position_only_gains`."""
 
     prefilter_rad_s: float = param(
         25.0,
