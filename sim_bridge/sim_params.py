@@ -17,7 +17,11 @@ The true plant's model errors (``SIM_MASS_SCL``, ``SIM_DAMP_SCL``: mass and roll
 damping over the nominal model the FCU flies on) and the navigation error (``SIM_NAV_*``) are
 *ground* parameters like the seed: set before lift-off (or at start, ``python -m sim_bridge
 --param NAME=VALUE``) they give the flight of a run launched with them; in flight they are
-refused, so a flight is one experiment from lift-off to touchdown.
+refused, so a flight is one experiment from lift-off to touchdown. So are the IMU's bias
+model and the rangefinder and visual odometry (``SENSOR_PARAMS``): their defaults come from the
+figures of ../shared/reference/navigation.md (Garmin LIDAR-Lite v3, the 30 Hz camera feeding
+MAVeN, the derived budget of its §6.2), and the IMU's bias rows default to 0 so that flights
+without them keep their IMU samples bit for bit.
 """
 
 from __future__ import annotations
@@ -40,8 +44,30 @@ NAV_PARAMS = (NAV_SIGMA_PARAM, NAV_BANDWIDTH_PARAM, NAV_WHITE_PARAM)
 MASS_SCALE_PARAM = "SIM_MASS_SCL"
 DAMPING_SCALE_PARAM = "SIM_DAMP_SCL"
 PLANT_PARAMS = (MASS_SCALE_PARAM, DAMPING_SCALE_PARAM)
+# the IMU's bias model and the rangefinder and visual odometry (SIM_RNG_*, SIM_VIO_*): each
+# sensor keeps state (a bias, a drift, samples in flight through its latency), so a flight is
+# flown with one set of them
+SENSOR_PARAMS = (
+    "SIM_ACC_BIAS",
+    "SIM_ACC_BRW",
+    "SIM_GYR_BIAS",
+    "SIM_GYR_BRW",
+    "SIM_RNG_NOISE",
+    "SIM_RNG_MIN",
+    "SIM_RNG_MAX",
+    "SIM_RNG_RATE",
+    "SIM_RNG_DELAY",
+    "SIM_VIO_RATE",
+    "SIM_VIO_DELAY",
+    "SIM_VIO_POS",
+    "SIM_VIO_VEL",
+    "SIM_VIO_PRW",
+    "SIM_VIO_YRW",
+    "SIM_VIO_MIN_AGL",
+    "SIM_VIO_DROP",
+)
 # what a flight is flown with from lift-off to touchdown: refused in flight
-GROUND_ONLY_PARAMS = (SEED_PARAM, *PLANT_PARAMS, *NAV_PARAMS)
+GROUND_ONLY_PARAMS = (SEED_PARAM, *PLANT_PARAMS, *NAV_PARAMS, *SENSOR_PARAMS)
 
 
 @dataclass(frozen=True, slots=True)
@@ -180,6 +206,191 @@ class SimParams:
         description=(
             "true roll, pitch and yaw rate damping over the nominal VEH_DAMP_* (a model error);"
             " before lift-off only"
+        ),
+    )
+
+    accel_bias_mps2: float = param(
+        0.0,
+        name="SIM_ACC_BIAS",
+        minimum=0.0,
+        maximum=2.0,
+        unit="m/s^2",
+        description=(
+            "std of each accelerometer axis's turn-on bias, drawn once (0 = none; BMI-160 class:"
+            " offset +-40 mg typ., 0.39 m/s^2); before lift-off only"
+        ),
+    )
+    accel_bias_walk: float = param(
+        0.0,
+        name="SIM_ACC_BRW",
+        minimum=0.0,
+        maximum=0.1,
+        unit="m/s^2/sqrt(s)",
+        description=(
+            "accelerometer bias random walk density per axis, in flight (0 = none; the BMI-160"
+            " figures give none, a few 1e-4 is the MEMS class); before lift-off only"
+        ),
+    )
+    gyro_bias_rad_s: float = param(
+        0.0,
+        name="SIM_GYR_BIAS",
+        minimum=0.0,
+        maximum=0.2,
+        unit="rad/s",
+        description=(
+            "std of each gyro axis's turn-on bias, drawn once (0 = none; BMI-160 class: zero-rate"
+            " offset +-3 deg/s typ., 0.052 rad/s); before lift-off only"
+        ),
+    )
+    gyro_bias_walk: float = param(
+        0.0,
+        name="SIM_GYR_BRW",
+        minimum=0.0,
+        maximum=0.01,
+        unit="rad/s/sqrt(s)",
+        description=(
+            "gyro bias random walk density per axis, in flight (0 = none; BMI-160 bias stability"
+            " ~6 deg/h, of the order of 1e-5); before lift-off only"
+        ),
+    )
+    range_noise_m: float = param(
+        0.025,
+        name="SIM_RNG_NOISE",
+        minimum=0.0,
+        maximum=1.0,
+        unit="m",
+        description=(
+            "rangefinder white noise std (Garmin LIDAR-Lite v3: accuracy +-2.5 cm beyond 1 m,"
+            " taken as one sigma); before lift-off only"
+        ),
+    )
+    range_min_m: float = param(
+        0.05,
+        name="SIM_RNG_MIN",
+        minimum=0.0,
+        maximum=10.0,
+        unit="m",
+        description="rangefinder minimum distance (LIDAR-Lite v3: 5 cm); before lift-off only",
+    )
+    range_max_m: float = param(
+        40.0,
+        name="SIM_RNG_MAX",
+        minimum=1.0,
+        maximum=655.0,
+        unit="m",
+        description=(
+            "rangefinder maximum distance, no reading beyond (LIDAR-Lite v3: 40 m); before"
+            " lift-off only"
+        ),
+    )
+    range_rate_hz: float = param(
+        50.0,
+        name="SIM_RNG_RATE",
+        minimum=1.0,
+        maximum=500.0,
+        unit="Hz",
+        description=(
+            "rangefinder update rate on the step grid (LIDAR-Lite v3 reaches ~500 Hz; 50 Hz as"
+            " the issue states); before lift-off only"
+        ),
+    )
+    range_delay_ms: float = param(
+        5.0,
+        name="SIM_RNG_DELAY",
+        minimum=0.0,
+        maximum=500.0,
+        unit="ms",
+        description=(
+            "rangefinder latency, rounded to whole steps (5 ms: the EKF2_RNG_DELAY default PX4"
+            " assumes); before lift-off only"
+        ),
+    )
+    vio_rate_hz: float = param(
+        30.0,
+        name="SIM_VIO_RATE",
+        minimum=1.0,
+        maximum=200.0,
+        unit="Hz",
+        description=(
+            "visual odometry fix rate (Ingenuity's nav camera: 30 images/s in flight, flight-6"
+            " post); before lift-off only"
+        ),
+    )
+    vio_delay_ms: float = param(
+        50.0,
+        name="SIM_VIO_DELAY",
+        minimum=0.0,
+        maximum=1000.0,
+        unit="ms",
+        description=(
+            "visual odometry latency from image capture to the fix's send time, rounded to whole"
+            " steps (derived budget 30-100 ms, navigation.md 6.2); before lift-off only"
+        ),
+    )
+    vio_pos_sigma_m: float = param(
+        0.02,
+        name="SIM_VIO_POS",
+        minimum=0.0,
+        maximum=5.0,
+        unit="m",
+        description=(
+            "visual odometry white position noise std per axis and fix (a parameter, not a"
+            " published figure: navigation.md 6.2); before lift-off only"
+        ),
+    )
+    vio_vel_sigma_mps: float = param(
+        0.03,
+        name="SIM_VIO_VEL",
+        minimum=0.0,
+        maximum=5.0,
+        unit="m/s",
+        description=(
+            "visual odometry white velocity noise std per axis and fix (derived budget 1-5 cm/s,"
+            " navigation.md 6.2); before lift-off only"
+        ),
+    )
+    vio_pos_walk: float = param(
+        0.01,
+        name="SIM_VIO_PRW",
+        minimum=0.0,
+        maximum=1.0,
+        unit="m/sqrt(s)",
+        description=(
+            "visual odometry position random walk density per axis (drift without bound; the"
+            " integral of 3 cm/s white velocity error at 30 Hz is 0.0055); before lift-off only"
+        ),
+    )
+    vio_yaw_walk: float = param(
+        0.0011,
+        name="SIM_VIO_YRW",
+        minimum=0.0,
+        maximum=0.1,
+        unit="rad/sqrt(s)",
+        description=(
+            "visual odometry heading random walk density (0.5 deg/sqrt(min), mid of the derived"
+            " 0.2-1 deg/min of navigation.md 6.2; MAVeN does not observe yaw); before lift-off only"
+        ),
+    )
+    vio_min_agl_m: float = param(
+        1.0,
+        name="SIM_VIO_MIN_AGL",
+        minimum=0.0,
+        maximum=20.0,
+        unit="m",
+        description=(
+            "no visual odometry fix below this height above ground (Ingenuity's nav camera"
+            " starts at about 1 m, against dust); before lift-off only"
+        ),
+    )
+    vio_drop: float = param(
+        0.0,
+        name="SIM_VIO_DROP",
+        minimum=0.0,
+        maximum=1.0,
+        unit="1",
+        description=(
+            "probability of losing a fix per camera frame over good texture (0 = none; derived"
+            " 0-1 %, navigation.md 6.2); poor texture adds to it; before lift-off only"
         ),
     )
 

@@ -27,7 +27,7 @@ from sim_bridge.environment.gust_profile import (
 from sim_bridge.plant.actuators import ActuatorCommands
 from sim_bridge.plant.vehicle import VehicleParams, model_error_plant
 from sim_bridge.sim_core import SimCore, ground_changes
-from sim_bridge.sim_params import GROUND_ONLY_PARAMS, SimParams, start_values
+from sim_bridge.sim_params import GROUND_ONLY_PARAMS, SENSOR_PARAMS, SimParams, start_values
 from sim_bridge.wire.param_server import MAV_PARAM_TYPE_REAL32, ParameterServer
 from sitl import simulation
 
@@ -81,6 +81,7 @@ def test_the_table_declares_the_model_error_rows_with_neutral_defaults() -> None
         "SIM_NAV_SIGMA",
         "SIM_NAV_BW",
         "SIM_NAV_WHITE",
+        *SENSOR_PARAMS,  # the bias, rangefinder and visual odometry models (test_sensors.py)
     }
 
 
