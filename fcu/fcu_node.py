@@ -77,7 +77,14 @@ _POLL_S = 0.005  # longest select(): telemetry (50 Hz streams) is then at most 5
 HOUSEKEEPING_PERIOD_S = 0.001
 # Messages of the lockstep exchange: never forwarded to a GCS (ARCHITECTURE.md routing).
 _HIL_MESSAGES = frozenset(
-    {"HIL_SENSOR", "HIL_STATE_QUATERNION", "ODOMETRY", "HIL_GPS", "DEBUG_FLOAT_ARRAY"}
+    {
+        "HIL_SENSOR",
+        "HIL_STATE_QUATERNION",
+        "ODOMETRY",
+        "HIL_GPS",
+        "DEBUG_FLOAT_ARRAY",
+        "DISTANCE_SENSOR",
+    }
 )
 
 
@@ -375,7 +382,18 @@ class FcuNode:
             self.counters.forwarded += 1
 
     def _from_sim(self, kind: str, msg: mavlink2.MAVLink_message) -> None:
-        if kind == "ODOMETRY":
+        if kind == "ODOMETRY" and hil_codec.is_vio_odometry(msg):
+            # the visual odometry is a raw sensor, not the navigation solution: counted and
+            # logged until the estimator of the navigation issue fuses it
+            self.counters.vio_fixes += 1
+            if self.flight_log is not None:
+                self.flight_log.sensor_message(msg)
+        elif kind == "DISTANCE_SENSOR":
+            # likewise the rangefinder: counted and logged, for the estimator to come
+            self.counters.range_samples += 1
+            if self.flight_log is not None:
+                self.flight_log.sensor_message(msg)
+        elif kind == "ODOMETRY":
             try:
                 nav = hil_codec.odometry_to_state(msg)
             except hil_codec.HilCodecError:

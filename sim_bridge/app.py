@@ -37,6 +37,7 @@ from sim_bridge.environment.gust_profile import (
 )
 from sim_bridge.hil_server import SIM_COMPONENT_ID, HilServer
 from sim_bridge.plant.vehicle import VehicleParams
+from sim_bridge.sensors.texture_profile import resolve_texture_profile
 from sim_bridge.sim_core import SimCore
 from sim_bridge.sim_params import SEED_MAX, SEED_PARAM, WIND_PARAMS, SimParams, start_values
 from sim_bridge.wire.ftp_server import FtpServer
@@ -55,6 +56,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", type=parse_speed, default=1.0, help="1, k or max")
     p.add_argument("--rate", type=float, default=400.0, help="step rate in Hz")
     p.add_argument("--gusts", default="calm")
+    p.add_argument(
+        "--texture",
+        default="uniform",
+        help="ground texture for the visual odometry: uniform, sand_strip or a JSON file",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--param",
@@ -113,13 +119,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         sim_params, profile = start_settings(args)
         port = args.port if args.port is not None else instance_ports(args.instance).sim
         sock = bind_udp(args.bind, port, "simulator HIL")
+        texture = resolve_texture_profile(args.texture)
     except (GustProfileError, PortInUseError, ValueError) as exc:
         print(f"sim_bridge: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     system_id = args.sysid if args.sysid is not None else 1 + args.instance
     ltp = LocalTangentPlane()
     core = SimCore(
-        VehicleParams(), sim_params, profile, args.rate, np.random.default_rng(args.seed)
+        VehicleParams(),
+        sim_params,
+        profile,
+        args.rate,
+        np.random.default_rng(args.seed),
+        texture=texture,
     )
     params = ParameterServer([sim_params], guard=core.param_refusal)  # SIM_SEED: not in flight
     link = UdpLink(

@@ -2,9 +2,12 @@
 
 Protocol (PX4's simulator MAVLink API, mavlink-protocol.md §1.1, over UDP with the roles of
 ARCHITECTURE.md): the simulator binds the port and waits for the FCU's first HEARTBEAT. Then,
-every step, it sends ``ODOMETRY`` (the navigation solution), ``HIL_STATE_QUATERNION`` (ground
-truth) and ``HIL_SENSOR`` (the IMU, whose ``time_usec`` is the FCU clock) in one datagram, and
-waits for the ``HIL_ACTUATOR_CONTROLS`` of that same ``time_usec``. Only then does it integrate.
+every step, it sends ``ODOMETRY`` (the navigation solution, estimator type MOCAP), the slow
+sensors whose sample arrives at this step (``DISTANCE_SENSOR`` of the downward rangefinder at
+50 Hz, a second ``ODOMETRY`` of estimator type VIO in LOCAL_FRD at 30 Hz, each stamped with its
+capture time) and ``HIL_SENSOR`` (the IMU, whose ``time_usec`` is the FCU clock) in one
+datagram, then ``HIL_STATE_QUATERNION`` (ground truth), and waits for the
+``HIL_ACTUATOR_CONTROLS`` of that same ``time_usec``. Only then does it integrate.
 
 An answer that does not come within ``SIM_STALL_MS`` of wall time is a *stall*: counted,
 reported to the FCU by ``STATUSTEXT``, and the step's sensor data is sent again; simulated time
@@ -66,6 +69,7 @@ REJECTION_REPORT_PERIOD_S = 5.0  # rejected-input counts: at the first, then at 
 _ODOMETRY = layout_of(mavlink2.MAVLink_odometry_message)
 _HIL_STATE_QUATERNION = layout_of(mavlink2.MAVLink_hil_state_quaternion_message)
 _HIL_SENSOR = layout_of(mavlink2.MAVLink_hil_sensor_message)
+_DISTANCE_SENSOR = layout_of(mavlink2.MAVLink_distance_sensor_message)
 _DEBUG_FLOAT_ARRAY = layout_of(mavlink2.MAVLink_debug_float_array_message)
 _TRUTH_NAME = TRUTH_ARRAY_NAME.encode()
 
@@ -187,12 +191,21 @@ class HilServer:
         return pack_frame(self.link.mav, _DEBUG_FLOAT_ARRAY, fields)
 
     def _sensor_frame(self, obs: Observation) -> bytes:
-        """The step's datagram: navigation (ODOMETRY) and then the IMU (HIL_SENSOR, whose
-        ``time_usec`` is the step the FCU answers)."""
+        """The step's datagram: navigation (ODOMETRY), the rangefinder and visual odometry
+        samples that arrive at this step, and last the IMU (HIL_SENSOR, whose ``time_usec`` is
+        the step the FCU answers: everything of the step is read when it comes)."""
         mav = self.link.mav
-        odometry = pack_frame(mav, _ODOMETRY, hil_codec.odometry_fields(obs.nav, obs.time_usec))
-        sensor = pack_frame(mav, _HIL_SENSOR, hil_codec.hil_sensor_fields(obs.imu))
-        return odometry + sensor
+        frame = pack_frame(mav, _ODOMETRY, hil_codec.odometry_fields(obs.nav, obs.time_usec))
+        if obs.range is not None:
+            sim = self.core.sim
+            fields = hil_codec.distance_sensor_fields(
+                obs.range, min_range_m=sim.range_min_m, max_range_m=sim.range_max_m
+            )
+            frame += pack_frame(mav, _DISTANCE_SENSOR, fields)
+        if obs.vio is not None:
+            fields = hil_codec.vio_odometry_fields(obs.vio, self.core.vio_frame)
+            frame += pack_frame(mav, _ODOMETRY, fields)
+        return frame + pack_frame(mav, _HIL_SENSOR, hil_codec.hil_sensor_fields(obs.imu))
 
     def _ground_truth_frame(self, obs: Observation) -> bytes:
         """HIL_STATE_QUATERNION of the step: ground truth only, which the FCU does not fly on
@@ -405,7 +418,7 @@ class HilServer:
         expected_usec = obs.time_usec
         self.link.send_bytes(frame)
         t3 = clock()
-        costs.add("gusts+navigation+IMU", t1 - t0)
+        costs.add("gusts+navigation+IMU", t1 - t0)  # and the slow sensors
         costs.add("MAVLink pack", t2 - t1)
         costs.add("send", t3 - t2)
         if self._answered_s is not None:  # overlaps the sections above: not summed with them

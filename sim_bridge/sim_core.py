@@ -1,4 +1,4 @@
-"""The simulator's step, without I/O: plant, ground, gusts, navigation error and IMU.
+"""The simulator's step, without I/O: plant, ground, gusts, navigation error and sensors.
 
 The HIL server (:mod:`sim_bridge.hil_server`) calls :meth:`SimCore.observe` to get what it
 sends for the current step and :meth:`SimCore.advance` with the FCU's answer. Simulated time
@@ -19,6 +19,12 @@ The true plant is the nominal vehicle with the model errors of ``SIM_MASS_SCL`` 
 the nominal model. Those two, the navigation error (``SIM_NAV_*``) and the seed are ground
 settings: :meth:`SimCore.set_params` applies them before lift-off only (the parameter server's
 guard, :meth:`SimCore.param_refusal`, refuses them in flight).
+
+The sensors are the IMU (every step), the rangefinder (``SIM_RNG_*``, 50 Hz) and the visual
+odometry (``SIM_VIO_*``, 30 Hz, over the ground of a texture profile): each slow sensor's
+sample is in the observation of the step it reaches the FCU, None on the other steps. Their
+capture grid and their noise run on the flight clock (:mod:`sim_bridge.sensors.sample_schedule`):
+the same seed gives the same samples in flight whatever the pad time.
 """
 
 from __future__ import annotations
@@ -35,8 +41,11 @@ from sim_bridge.environment.gusts import GustModel, WindSample
 from sim_bridge.plant.actuators import ActuatorCommands
 from sim_bridge.plant.dynamics import CoaxialPlant
 from sim_bridge.plant.vehicle import VehicleParams, model_error_plant
-from sim_bridge.sensors.imu import Imu, ImuSample
+from sim_bridge.sensors.imu import Imu, ImuBias, ImuSample
 from sim_bridge.sensors.navigation import NavigationError
+from sim_bridge.sensors.rangefinder import Rangefinder, RangefinderParams, RangeSample
+from sim_bridge.sensors.texture_profile import TextureProfile
+from sim_bridge.sensors.vio import Vio, VioFrame, VioParams, VioSample
 from sim_bridge.sim_params import GROUND_ONLY_PARAMS, PLANT_PARAMS, SEED_PARAM, SimParams
 
 USEC_PER_S = 1_000_000
@@ -69,6 +78,33 @@ class Observation:
     imu: ImuSample
     acc_enu_mps2: Vec3
     wind: WindSample
+    range: RangeSample | None = None  # a rangefinder sample arrives at this step
+    vio: VioSample | None = None  # a visual odometry fix arrives at this step
+
+
+def rangefinder_params(sim: SimParams) -> RangefinderParams:
+    """The rangefinder of the SIM_RNG_* rows."""
+    return RangefinderParams(
+        noise_m=sim.range_noise_m,
+        min_range_m=sim.range_min_m,
+        max_range_m=sim.range_max_m,
+        rate_hz=sim.range_rate_hz,
+        latency_s=sim.range_delay_ms * 1e-3,
+    )
+
+
+def vio_params(sim: SimParams) -> VioParams:
+    """The visual odometry of the SIM_VIO_* rows."""
+    return VioParams(
+        rate_hz=sim.vio_rate_hz,
+        latency_s=sim.vio_delay_ms * 1e-3,
+        pos_sigma_m=sim.vio_pos_sigma_m,
+        vel_sigma_mps=sim.vio_vel_sigma_mps,
+        pos_walk=sim.vio_pos_walk,
+        yaw_walk=sim.vio_yaw_walk,
+        min_agl_m=sim.vio_min_agl_m,
+        drop=sim.vio_drop,
+    )
 
 
 class SimCore:
@@ -84,12 +120,15 @@ class SimCore:
         *,
         start_enu_m: Vec3 = (0.0, 0.0, GROUND_ALT_M),
         start_yaw_rad: float = 0.0,
+        texture: TextureProfile | None = None,
     ) -> None:
         self.rate_hz = rate_hz
         self.dt_s = 1.0 / rate_hz
         self.vehicle = vehicle
         self.sim = sim
         self.gust_profile = gust_profile
+        self.texture = texture if texture is not None else TextureProfile()
+        self.vio_frame = VioFrame(start_yaw_rad)  # the odometry starts aligned on the pad
         self._gust_origin_step: int | None = None  # a profile applied in flight starts here
         self._start_generators(rng)
         self.plant = CoaxialPlant(
@@ -102,14 +141,34 @@ class SimCore:
         self._observation: Observation | None = None
 
     def _start_generators(self, rng: np.random.Generator) -> None:
-        """Split ``rng`` per source and build the sources that draw from it."""
-        self._rng_gusts, rng_nav, self._rng_imu = rng.spawn(3)
+        """Split ``rng`` per source and build the sources that draw from it.
+
+        The first three children are those of the flights before the bias, rangefinder and
+        visual odometry existed (``spawn(n)`` starts with the children of ``spawn(3)``), so
+        their streams, and the flights, are unchanged."""
+        children = rng.spawn(7)
+        self._rng_gusts, rng_nav, self._rng_imu, rng_bias = children[:4]
+        rng_range, rng_vio, rng_vio_loss = children[4:]
         self.gusts = GustModel(self.gust_profile, self.dt_s, self._rng_gusts)
         sim = self.sim
         self.navigation = NavigationError(
             sim.nav_sigma_m, sim.nav_bandwidth_rad_s, sim.nav_white_m, self.dt_s, rng_nav
         )
-        self.imu = Imu(sim, self._rng_imu, gravity_mps2=self.vehicle.gravity_mps2)
+        self._imu_bias = ImuBias(sim, self.dt_s, rng_bias)
+        self.imu = Imu(
+            sim, self._rng_imu, gravity_mps2=self.vehicle.gravity_mps2, bias=self._imu_bias
+        )
+        self.rangefinder = Rangefinder(
+            rangefinder_params(sim), self.dt_s, rng_range, ground_alt_m=GROUND_ALT_M
+        )
+        self.vio = Vio(
+            vio_params(sim),
+            self.dt_s,
+            rng_vio,
+            rng_vio_loss,
+            texture=self.texture,
+            ground_alt_m=GROUND_ALT_M,
+        )
 
     @property
     def true_vehicle(self) -> VehicleParams:
@@ -137,8 +196,10 @@ class SimCore:
             )
         if any(name not in PLANT_PARAMS for name in changed):
             self._start_generators(np.random.default_rng(int(sim.seed)))
-        else:
-            self.imu = Imu(sim, self._rng_imu, gravity_mps2=self.vehicle.gravity_mps2)
+        else:  # the white noise changes, its stream and the bias go on
+            self.imu = Imu(
+                sim, self._rng_imu, gravity_mps2=self.vehicle.gravity_mps2, bias=self._imu_bias
+            )
 
     def param_refusal(self, name: str, value: float) -> str | None:
         """The parameter server's guard: why setting ``name`` is not allowed now, or None."""
@@ -148,7 +209,7 @@ class SimCore:
         return None
 
     def reseed(self, seed: int) -> None:
-        """Restart the gust, navigation-error and IMU-noise generators from ``seed``.
+        """Restart the gust, navigation-error and sensor generators from ``seed``.
 
         From the next observation on they draw exactly what a core built with
         ``np.random.default_rng(seed)`` (the ``--seed`` of app.py), the current parameters and
@@ -197,6 +258,10 @@ class SimCore:
         truth = self.plant.state
         wind = self.gusts.wind_at(self.gust_time_s(self.step), truth.pos_enu_m)
         acc = self.plant.last_acc_enu_mps2  # of the step that led here (the IMU's last sample)
+        flying = self.liftoff_step is not None
+        # the grid index of the slow sensors: steps on the pad, flight steps from the first
+        # noisy step (the one after the lift-off step) on
+        grid = self.step if self.liftoff_step is None else self.step - self.liftoff_step - 1
         obs = Observation(
             step=self.step,
             time_usec=time_usec,
@@ -207,9 +272,13 @@ class SimCore:
             # noise drawn there would shift every later draw and the same seed would not give
             # the same flight; the controller that reads the accelerometer flies only from the
             # lift-off on. On the pad the samples are the truth.
-            imu=self.imu.measure(truth, acc, time_usec, noisy=self.liftoff_step is not None),
+            imu=self.imu.measure(truth, acc, time_usec, noisy=flying),
             acc_enu_mps2=acc,
             wind=wind,
+            # the slow sensors follow the IMU's rule, and their capture grid restarts at the
+            # first step in flight (sensors.sample_schedule): the same seed, the same samples
+            range=self.rangefinder.measure(self.step, grid, time_usec, truth, noisy=flying),
+            vio=self.vio.measure(self.step, grid, time_usec, truth, noisy=flying),
         )
         self._observation = obs
         return obs

@@ -43,6 +43,9 @@ class FcuCounters:
     commands: int = 0
     forwarded: int = 0
     rejected_nav: int = 0  # ODOMETRY that could not be read or was not finite: not flown on
+    # the simulator's raw sensors, received and not yet used (the estimator will fuse them)
+    range_samples: int = 0  # DISTANCE_SENSOR
+    vio_fixes: int = 0  # ODOMETRY of estimator type VIO
     handler_errors: int = 0  # messages whose handling raised: reported, the process goes on
     signing_changes: int = 0  # keys installed or removed by SETUP_SIGNING
     setup_signing_refused: int = 0  # SETUP_SIGNING not for us, untrusted, or malformed

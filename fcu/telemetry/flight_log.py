@@ -131,6 +131,18 @@ class FlightLog:
         if kind not in _NOT_DECODED and kind not in _NEVER_LOGGED:
             self.recorder.mavlink(msg, self._log_time())
 
+    def sensor_message(self, msg: mavlink2.MAVLink_message) -> None:
+        """A raw sensor message of the simulator (DISTANCE_SENSOR, the VIO's ODOMETRY),
+        decoded on ``/mavlink/<sysid>/<compid>/<MSGNAME>`` with log_time its arrival and
+        publish_time its capture time (the sender's stamp); its frame is on the raw channel as
+        every lockstep frame is. (The navigation ODOMETRY of every step stays raw only: the
+        VIO is alone on its decoded channel.)"""
+        if msg.get_type() == "DISTANCE_SENSOR":
+            capture_usec = msg.time_boot_ms * 1000
+        else:
+            capture_usec = msg.time_usec
+        self.recorder.mavlink(msg, self._log_time(), topics.log_time_ns(capture_usec))
+
     # ---- flight -------------------------------------------------------------------------
 
     def step(

@@ -42,6 +42,8 @@ from sim_bridge.common.rigid_body import (
 from sim_bridge.common.state import Vec3, VehicleState
 from sim_bridge.plant.actuators import ActuatorCommands
 from sim_bridge.sensors.imu import ImuSample
+from sim_bridge.sensors.rangefinder import RangeSample
+from sim_bridge.sensors.vio import VioFrame, VioSample
 
 # --- common.xml constants --------------------------------------------------------------------
 
@@ -57,6 +59,15 @@ MAV_FRAME_BODY_FRD = 12
 # The navigation solution the simulator sends is the truth plus a smooth centimetre-level
 # error from an external system, which is what a motion-capture system delivers.
 MAV_ESTIMATOR_TYPE_MOCAP = 6
+# The visual odometry stream: PX4 routes VIO (and VISION) ODOMETRY to its visual-odometry
+# input, in MAV_FRAME_LOCAL_FRD as its external-vision docs ask (navigation.md §2.6).
+MAV_ESTIMATOR_TYPE_VIO = 3
+MAV_FRAME_LOCAL_FRD = 20
+# DISTANCE_SENSOR: a downward laser (MAV_SENSOR_ROTATION_PITCH_270, MAV_DISTANCE_SENSOR_LASER)
+MAV_SENSOR_ROTATION_PITCH_270 = 25
+MAV_DISTANCE_SENSOR_LASER = 0
+DISTANCE_SENSOR_COVARIANCE_UNKNOWN = 255  # UINT8_MAX
+CM_PER_M = 100.0
 
 HIL_CONTROLS_LEN = 16  # HIL_ACTUATOR_CONTROLS.controls is float[16]
 ODOMETRY_COVARIANCE_LEN = 21  # upper triangle of a 6x6 matrix
@@ -210,6 +221,148 @@ def odometry_fields(nav: VehicleState, time_usec: int) -> dict[str, Any]:
         "estimator_type": MAV_ESTIMATOR_TYPE_MOCAP,
         "quality": 0,  # 0 = quality unknown / unset
     }
+
+
+def distance_sensor_fields(
+    sample: RangeSample, *, min_range_m: float, max_range_m: float, sensor_id: int = 0
+) -> dict[str, Any]:
+    """DISTANCE_SENSOR fields of a downward laser ``sample``: distances in cm, variance in
+    cm^2, ``time_boot_ms`` = the capture time (the simulator's clock is the FCU's boot clock).
+
+    A sample without a reading carries ``max_distance`` + 1 cm, beyond the range the message
+    states, and signal quality 1 (invalid), so no reader can take it for a range.
+    """
+    max_cm = _uint16(max_range_m * CM_PER_M)
+    if sample.distance_m is None:
+        current_cm = min(max_cm + 1, _UINT16_MAX)
+    else:
+        current_cm = _uint16(sample.distance_m * CM_PER_M)
+    variance_cm2 = sample.variance_m2 * CM_PER_M**2
+    covariance = (
+        min(DISTANCE_SENSOR_COVARIANCE_UNKNOWN - 1, round(variance_cm2))
+        if math.isfinite(variance_cm2)
+        else DISTANCE_SENSOR_COVARIANCE_UNKNOWN
+    )
+    return {
+        "time_boot_ms": sample.time_usec // 1000,
+        "min_distance": _uint16(min_range_m * CM_PER_M),
+        "max_distance": max_cm,
+        "current_distance": current_cm,
+        "type": MAV_DISTANCE_SENSOR_LASER,
+        "id": sensor_id,
+        "orientation": MAV_SENSOR_ROTATION_PITCH_270,
+        "covariance": covariance,
+        "horizontal_fov": 0.0,
+        "vertical_fov": 0.0,
+        "quaternion": (0.0, 0.0, 0.0, 0.0),  # zero: the orientation field says where it looks
+        "signal_quality": sample.signal_quality,
+    }
+
+
+def distance_sensor_to_m(msg: Any) -> float | None:
+    """The range (m) of a DISTANCE_SENSOR message, None when it reads outside its stated
+    range or its signal is invalid."""
+    f = msg.__getitem__ if isinstance(msg, Mapping) else msg.__getattribute__
+    current = f("current_distance")
+    if f("signal_quality") == 1 or not f("min_distance") <= current <= f("max_distance"):
+        return None
+    return current / CM_PER_M
+
+
+def _upper_triangle_6x6(diagonal: tuple[float, ...]) -> tuple[float, ...]:
+    """The 21-element row-major upper triangle of the diagonal 6x6 matrix ``diagonal``."""
+    out = []
+    for row in range(6):
+        out.extend(diagonal[row] if col == row else 0.0 for col in range(row, 6))
+    return tuple(out)
+
+
+def _rotate_z(vector: Vec3, angle_rad: float) -> Vec3:
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    x, y, z = vector
+    return (c * x - s * y, s * x + c * y, z)
+
+
+def _quat_multiply(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+def _frd_heading_ned_rad(frame: VioFrame) -> float:
+    """The NED yaw of the odometry frame's forward axis."""
+    return math.pi / 2.0 - frame.heading_enu_rad
+
+
+def vio_odometry_fields(sample: VioSample, frame: VioFrame) -> dict[str, Any]:
+    """ODOMETRY fields of a visual odometry fix: pose in MAV_FRAME_LOCAL_FRD (the odometry's
+    frame: origin home, forward axis along ``frame``'s heading, z down), twist in
+    MAV_FRAME_BODY_FRD, the diagonal covariances the fix states (roll, pitch and the rates
+    0: taken from the IMU, not modelled), ``time_usec`` = the image capture time."""
+    euler = sample.euler_rad
+    q_enu_flu = quat_from_euler_zyx(euler[0], euler[1], euler[2])
+    heading_ned = _frd_heading_ned_rad(frame)
+    # a vector in NED is turned by -heading to read it in the frame whose forward is heading
+    x_f, y_r, z_d = _rotate_z(enu_to_ned(sample.pos_enu_m), -heading_ned)
+    half = -heading_ned / 2.0
+    q_frame_ned = (math.cos(half), 0.0, 0.0, math.sin(half))
+    q_frame_frd = _quat_multiply(q_frame_ned, quat_enu_flu_to_ned_frd(q_enu_flu))
+    u, v, w = flu_to_frd(quat_rotate(quat_conjugate(q_enu_flu), sample.vel_enu_mps))
+    p, q, r = rates_flu_to_frd(euler_rates_to_body_rates_flu(euler, sample.euler_rate_rad_s))
+    pv, vv = sample.pos_variance_m2, sample.vel_variance_m2ps2
+    return {
+        "time_usec": sample.time_usec,
+        "frame_id": MAV_FRAME_LOCAL_FRD,
+        "child_frame_id": MAV_FRAME_BODY_FRD,
+        "x": x_f,
+        "y": y_r,
+        "z": z_d,
+        "q": q_frame_frd,
+        "vx": u,
+        "vy": v,
+        "vz": w,
+        "rollspeed": p,
+        "pitchspeed": q,
+        "yawspeed": r,
+        "pose_covariance": _upper_triangle_6x6((pv, pv, pv, 0.0, 0.0, sample.yaw_variance_rad2)),
+        "velocity_covariance": _upper_triangle_6x6((vv, vv, vv, 0.0, 0.0, 0.0)),
+        "reset_counter": sample.reset_counter,
+        "estimator_type": MAV_ESTIMATOR_TYPE_VIO,
+        "quality": sample.quality,
+    }
+
+
+def vio_odometry_to_enu(msg: Any, frame: VioFrame) -> tuple[Vec3, Vec3, Vec3]:
+    """(position ENU m, velocity ENU m/s, ZYX Euler angles ENU/FLU rad) of a VIO ODOMETRY
+    message in the odometry frame ``frame`` (the inverse of :func:`vio_odometry_fields`)."""
+    f = msg.__getitem__ if isinstance(msg, Mapping) else msg.__getattribute__
+    if f("frame_id") != MAV_FRAME_LOCAL_FRD or f("child_frame_id") != MAV_FRAME_BODY_FRD:
+        raise HilCodecError(
+            f"VIO ODOMETRY frames {f('frame_id')}/{f('child_frame_id')} are not"
+            f" LOCAL_FRD/BODY_FRD ({MAV_FRAME_LOCAL_FRD}/{MAV_FRAME_BODY_FRD})"
+        )
+    heading_ned = _frd_heading_ned_rad(frame)
+    pos_enu = ned_to_enu(_rotate_z((f("x"), f("y"), f("z")), heading_ned))
+    half = heading_ned / 2.0
+    q_ned_frd = _quat_multiply((math.cos(half), 0.0, 0.0, math.sin(half)), tuple(f("q")))
+    try:
+        q_enu_flu = quat_normalize(quat_ned_frd_to_enu_flu(q_ned_frd))
+        euler = euler_zyx_from_quat(q_enu_flu)
+    except ValueError as exc:
+        raise HilCodecError(f"VIO ODOMETRY quaternion is unusable: {exc}") from None
+    vel_enu = quat_rotate(q_enu_flu, frd_to_flu((f("vx"), f("vy"), f("vz"))))
+    return pos_enu, vel_enu, euler
+
+
+def is_vio_odometry(msg: Any) -> bool:
+    """Whether an ODOMETRY message is the visual odometry stream (not the navigation one)."""
+    kind = msg["estimator_type"] if isinstance(msg, Mapping) else msg.estimator_type
+    return kind == MAV_ESTIMATOR_TYPE_VIO
 
 
 # --- FCU side: reading the simulator's messages ----------------------------------------------

@@ -96,7 +96,16 @@ def test_every_topic_is_present_at_its_rate(logged_flight) -> None:
     }
     sim_frames = [decode_raw_frame(d) for _, d in by_topic["/mavlink/raw/sim_to_fcu"]]
     lockstep = [f for f in sim_frames if int.from_bytes(f[7:10], "little") in lockstep_ids]
-    assert abs(len(lockstep) - 4 * steps) <= 8, (len(lockstep), steps)
+    # the visual odometry's ODOMETRY (30 Hz above 1 m) shares the message id: its fixes are
+    # also decoded, on their own channel, and so counted apart; so is the 50 Hz rangefinder
+    vio = [t for t in by_topic if t.startswith("/mavlink/") and t.endswith("/25/ODOMETRY")]
+    fixes = sum(len(by_topic[t]) for t in vio)
+    assert fixes > 0, sorted(by_topic)
+    assert abs(len(lockstep) - fixes - 4 * steps) <= 8, (len(lockstep), fixes, steps)
+    rng = [t for t in by_topic if t.endswith("/25/DISTANCE_SENSOR")]
+    assert rng and abs(len(by_topic[rng[0]]) - steps / 8) <= 4, (rng, steps)
+    raw_rng = [f for f in sim_frames if int.from_bytes(f[7:10], "little") == 132]
+    assert len(raw_rng) == len(by_topic[rng[0]])  # every raw frame decoded once
     # controller internals at the control rate while a reference exists (armed, flying):
     # at (nearly) every step from the first reference to the last, for the 10 s or more the
     # short mission flies. The time on the ground before MISSION_START is not counted: it is
