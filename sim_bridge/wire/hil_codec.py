@@ -27,6 +27,7 @@ from sim_bridge.common.frames import (
     quat_conjugate,
     quat_enu_flu_to_ned_frd,
     quat_from_euler_zyx,
+    quat_multiply,
     quat_ned_frd_to_enu_flu,
     quat_normalize,
     quat_rotate,
@@ -283,17 +284,6 @@ def _rotate_z(vector: Vec3, angle_rad: float) -> Vec3:
     return (c * x - s * y, s * x + c * y, z)
 
 
-def _quat_multiply(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
-
-
 def _frd_heading_ned_rad(frame: VioFrame) -> float:
     """The NED yaw of the odometry frame's forward axis."""
     return math.pi / 2.0 - frame.heading_enu_rad
@@ -311,7 +301,7 @@ def vio_odometry_fields(sample: VioSample, frame: VioFrame) -> dict[str, Any]:
     x_f, y_r, z_d = _rotate_z(enu_to_ned(sample.pos_enu_m), -heading_ned)
     half = -heading_ned / 2.0
     q_frame_ned = (math.cos(half), 0.0, 0.0, math.sin(half))
-    q_frame_frd = _quat_multiply(q_frame_ned, quat_enu_flu_to_ned_frd(q_enu_flu))
+    q_frame_frd = quat_multiply(q_frame_ned, quat_enu_flu_to_ned_frd(q_enu_flu))
     u, v, w = flu_to_frd(quat_rotate(quat_conjugate(q_enu_flu), sample.vel_enu_mps))
     p, q, r = rates_flu_to_frd(euler_rates_to_body_rates_flu(euler, sample.euler_rate_rad_s))
     pv, vv = sample.pos_variance_m2, sample.vel_variance_m2ps2
@@ -349,7 +339,7 @@ def vio_odometry_to_enu(msg: Any, frame: VioFrame) -> tuple[Vec3, Vec3, Vec3]:
     heading_ned = _frd_heading_ned_rad(frame)
     pos_enu = ned_to_enu(_rotate_z((f("x"), f("y"), f("z")), heading_ned))
     half = heading_ned / 2.0
-    q_ned_frd = _quat_multiply((math.cos(half), 0.0, 0.0, math.sin(half)), tuple(f("q")))
+    q_ned_frd = quat_multiply((math.cos(half), 0.0, 0.0, math.sin(half)), tuple(f("q")))
     try:
         q_enu_flu = quat_normalize(quat_ned_frd_to_enu_flu(q_ned_frd))
         euler = euler_zyx_from_quat(q_enu_flu)
