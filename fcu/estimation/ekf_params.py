@@ -1,0 +1,267 @@
+"""Parameter table of the navigation estimator (EKF2_* rows, navigation.md §2.3).
+
+The names and defaults are PX4 EKF2's where it has the row (file and meaning in
+navigation.md §2.3); the rows PX4 has no counterpart for (alignment, zero-velocity fusion on
+the pad, the buffer sizes) say so in their description. Noise rows are standard deviations
+per sample, as EKF2's are (not densities: sigma = N / sqrt(dt)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sim_bridge.common.params import param
+
+
+@dataclass(frozen=True, slots=True)
+class EkfParams:
+    """Noise, delays, gates and time constants of the estimator."""
+
+    gyro_noise_rad_s: float = param(
+        0.015,
+        name="EKF2_GYR_NOISE",
+        minimum=0.0001,
+        maximum=0.1,
+        unit="rad/s",
+        description="gyro noise for covariance prediction (PX4 default, navigation.md §2.3)",
+    )
+    accel_noise_mps2: float = param(
+        0.35,
+        name="EKF2_ACC_NOISE",
+        minimum=0.01,
+        maximum=1.0,
+        unit="m/s^2",
+        description=(
+            "accelerometer noise for covariance prediction (PX4 default: about 20 x a"
+            " BMI-160's 0.018 m/s^2 at 100 Hz, for vibration and model error; §2.3)"
+        ),
+    )
+    gyro_bias_noise: float = param(
+        0.001,
+        name="EKF2_GYR_B_NOISE",
+        minimum=0.0,
+        maximum=0.01,
+        unit="rad/s^2",
+        description="gyro bias process noise (PX4 default, params_gyro_bias.yaml)",
+    )
+    accel_bias_noise: float = param(
+        0.003,
+        name="EKF2_ACC_B_NOISE",
+        minimum=0.0,
+        maximum=0.01,
+        unit="m/s^3",
+        description="accelerometer bias process noise (PX4 default, params_accel_bias.yaml)",
+    )
+    gyro_bias_init_rad_s: float = param(
+        0.1,
+        name="EKF2_GBIAS_INIT",
+        minimum=0.0,
+        maximum=0.2,
+        unit="rad/s",
+        description="1-sigma gyro bias at switch-on (PX4 default)",
+    )
+    accel_bias_init_mps2: float = param(
+        0.2,
+        name="EKF2_ABIAS_INIT",
+        minimum=0.0,
+        maximum=0.5,
+        unit="m/s^2",
+        description="1-sigma accelerometer bias at switch-on (PX4 default)",
+    )
+    gyro_bias_limit_rad_s: float = param(
+        0.15,
+        name="EKF2_GYR_B_LIM",
+        minimum=0.0,
+        maximum=0.4,
+        unit="rad/s",
+        description="gyro bias state clamp (PX4 default)",
+    )
+    accel_bias_limit_mps2: float = param(
+        0.4,
+        name="EKF2_ABL_LIM",
+        minimum=0.0,
+        maximum=0.8,
+        unit="m/s^2",
+        description="accelerometer bias state clamp (PX4 default)",
+    )
+    tilt_init_rad: float = param(
+        0.1,
+        name="EKF2_ANGERR_INIT",
+        minimum=0.0,
+        maximum=0.5,
+        unit="rad",
+        description="1-sigma tilt after alignment (PX4 default)",
+    )
+    range_noise_m: float = param(
+        0.1,
+        name="EKF2_RNG_NOISE",
+        minimum=0.01,
+        maximum=1.0,
+        unit="m",
+        description="rangefinder noise, base (PX4 default; range noise = base + SFE x range)",
+    )
+    range_noise_scale: float = param(
+        0.05,
+        name="EKF2_RNG_SFE",
+        minimum=0.0,
+        maximum=0.2,
+        unit="m/m",
+        description="rangefinder noise growth with range (PX4 default)",
+    )
+    range_delay_ms: float = param(
+        5.0,
+        name="EKF2_RNG_DELAY",
+        minimum=0.0,
+        maximum=300.0,
+        unit="ms",
+        description=(
+            "range delay: subtracted from a sample's stamp when it is the arrival time, not"
+            " the capture time (PX4 default 5)"
+        ),
+    )
+    range_gate_sd: float = param(
+        5.0,
+        name="EKF2_RNG_GATE",
+        minimum=1.0,
+        maximum=10.0,
+        unit="SD",
+        description="range innovation gate (PX4 default)",
+    )
+    vision_pos_noise_m: float = param(
+        0.1,
+        name="EKF2_EVP_NOISE",
+        minimum=0.01,
+        maximum=10.0,
+        unit="m",
+        description="vision position noise floor (PX4 default; message variance used above it)",
+    )
+    vision_vel_noise_mps: float = param(
+        0.1,
+        name="EKF2_EVV_NOISE",
+        minimum=0.01,
+        maximum=2.0,
+        unit="m/s",
+        description="vision velocity noise floor (PX4 default; message variance used above it)",
+    )
+    vision_yaw_noise_rad: float = param(
+        0.1,
+        name="EKF2_EVA_NOISE",
+        minimum=0.01,
+        maximum=1.0,
+        unit="rad",
+        description="vision yaw noise floor (PX4 default; message variance used above it)",
+    )
+    vision_delay_ms: float = param(
+        0.0,
+        name="EKF2_EV_DELAY",
+        minimum=0.0,
+        maximum=300.0,
+        unit="ms",
+        description=(
+            "vision delay, subtracted from an arrival-time stamp (PX4 default 0: ODOMETRY's"
+            " time_usec is the image capture time here, so nothing is subtracted from it)"
+        ),
+    )
+    vision_pos_gate_sd: float = param(
+        5.0,
+        name="EKF2_EVP_GATE",
+        minimum=1.0,
+        maximum=10.0,
+        unit="SD",
+        description="vision position innovation gate (PX4 default)",
+    )
+    vision_vel_gate_sd: float = param(
+        3.0,
+        name="EKF2_EVV_GATE",
+        minimum=1.0,
+        maximum=10.0,
+        unit="SD",
+        description="vision velocity innovation gate (PX4 default)",
+    )
+    heading_gate_sd: float = param(
+        2.6,
+        name="EKF2_HDG_GATE",
+        minimum=1.0,
+        maximum=10.0,
+        unit="SD",
+        description="heading (vision yaw) innovation gate (PX4 default)",
+    )
+    vision_control: float = param(
+        15.0,
+        name="EKF2_EV_CTRL",
+        minimum=0.0,
+        maximum=15.0,
+        unit="bitmask",
+        description=(
+            "vision aiding: bit 0 horizontal pos, 1 vertical pos, 2 velocity, 3 yaw (PX4's"
+            " layout; PX4's default 0 has vision off, here it is the main aid)"
+        ),
+        integer=True,
+    )
+    tau_vel_s: float = param(
+        0.25,
+        name="EKF2_TAU_VEL",
+        minimum=0.01,
+        maximum=1.0,
+        unit="s",
+        description="output predictor velocity time constant (PX4 default)",
+    )
+    tau_pos_s: float = param(
+        0.25,
+        name="EKF2_TAU_POS",
+        minimum=0.1,
+        maximum=1.0,
+        unit="s",
+        description="output predictor position time constant (PX4 default)",
+    )
+    delay_max_ms: float = param(
+        200.0,
+        name="EKF2_DELAY_MAX",
+        minimum=0.0,
+        maximum=1000.0,
+        unit="ms",
+        description="lag of the fusion horizon behind the IMU (PX4 default; >= every delay)",
+    )
+    align_time_s: float = param(
+        1.0,
+        name="EKF2_ALIGN_T",
+        minimum=0.05,
+        maximum=30.0,
+        unit="s",
+        description="accelerometer averaging window for levelling on the ground (no PX4 row)",
+    )
+    align_accel_tol_mps2: float = param(
+        0.2,
+        name="EKF2_ALIGN_ATOL",
+        minimum=0.01,
+        maximum=2.0,
+        unit="m/s^2",
+        description=(
+            "largest spread of |specific force| about gravity in the window for the vehicle"
+            " to count as still (no PX4 row)"
+        ),
+    )
+    zero_vel_noise_mps: float = param(
+        0.05,
+        name="EKF2_ZVEL_NOISE",
+        minimum=0.001,
+        maximum=1.0,
+        unit="m/s",
+        description=(
+            "noise of the zero-velocity and pad-position fusion on the ground before the"
+            " first range or vision fix, which lets the biases settle (no PX4 row)"
+        ),
+    )
+    buffer_len: float = param(
+        64.0,
+        name="EKF2_OBS_BUF",
+        minimum=4.0,
+        maximum=1024.0,
+        unit="samples",
+        description="measurements waiting per sensor for the fusion horizon (no PX4 row)",
+        integer=True,
+    )
+
+    @property
+    def delay_max_usec(self) -> int:
+        return round(self.delay_max_ms * 1000.0)
