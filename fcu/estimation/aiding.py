@@ -52,11 +52,6 @@ def range_model(
     return rows, [distance_m - predicted], [sigma * sigma]
 
 
-def rotate_z(v: Vec3, angle_rad: float) -> Vec3:
-    c, s = math.cos(angle_rad), math.sin(angle_rad)
-    return (c * v[0] - s * v[1], s * v[0] + c * v[1], v[2])
-
-
 def vector_model(
     first: int, measured_enu: Vec3, predicted_enu: Vec3, variance: float, axes: tuple[int, ...]
 ) -> tuple[np.ndarray, list[float], list[float]]:

@@ -20,7 +20,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-from fcu.estimation.aiding import range_model, rotate_z, vector_model, yaw_model
+from fcu.estimation.aiding import range_model, vector_model, yaw_model
 from fcu.estimation.alignment import Alignment
 from fcu.estimation.ekf_params import EkfParams
 from fcu.estimation.error_state import POS, VEL, ErrorStateFilter
@@ -39,6 +39,7 @@ from sim_bridge.common.frames import (
     frd_to_flu,
     quat_from_euler_zyx,
     rates_frd_to_flu,
+    rotate_about_z,
 )
 from sim_bridge.common.rigid_body import body_rates_flu_to_euler_rates
 from sim_bridge.common.state import Vec3, VehicleState
@@ -310,7 +311,7 @@ class Estimator:
         )
         if axes:
             var = max(sample.pos_variance_m2, p.vision_pos_noise_m**2)
-            pos = rotate_z(sample.pos_enu_m, heading)
+            pos = rotate_about_z(sample.pos_enu_m, heading)
             ok &= self._apply(
                 t,
                 "vision_pos",
@@ -320,7 +321,7 @@ class Estimator:
             )
         if self._ev_ctrl & EV_VEL:
             var = max(sample.vel_variance_m2ps2, p.vision_vel_noise_mps**2)
-            vel = rotate_z(sample.vel_enu_mps, heading)
+            vel = rotate_about_z(sample.vel_enu_mps, heading)
             ok &= self._apply(
                 t,
                 "vision_vel",

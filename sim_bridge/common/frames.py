@@ -96,6 +96,13 @@ def rates_frd_to_flu(omega_frd_rad_s: Vec3) -> Vec3:
 # --- angles --------------------------------------------------------------------------------
 
 
+def rotate_about_z(v: Vec3, angle_rad: float) -> Vec3:
+    """``v`` turned by ``angle_rad`` about the frame's third axis (counter-clockwise seen from
+    +z; in NED that is clockwise from above, i.e. a turn of the heading by +angle)."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return (c * v[0] - s * v[1], s * v[0] + c * v[1], v[2])
+
+
 def wrap_pi(angle_rad: float) -> float:
     """Angle wrapped to (-pi, pi] (rad). Raises ValueError for an infinite angle."""
     # math.remainder is exact and lands in [-pi, pi]; the closed end is moved to +pi.

@@ -33,6 +33,7 @@ from sim_bridge.common.frames import (
     quat_rotate,
     rates_flu_to_frd,
     rates_frd_to_flu,
+    rotate_about_z,
     specific_force_frd_mps2,
 )
 from sim_bridge.common.geodesy import LocalTangentPlane, to_degE7
@@ -278,12 +279,6 @@ def _upper_triangle_6x6(diagonal: tuple[float, ...]) -> tuple[float, ...]:
     return tuple(out)
 
 
-def _rotate_z(vector: Vec3, angle_rad: float) -> Vec3:
-    c, s = math.cos(angle_rad), math.sin(angle_rad)
-    x, y, z = vector
-    return (c * x - s * y, s * x + c * y, z)
-
-
 def _frd_heading_ned_rad(frame: VioFrame) -> float:
     """The NED yaw of the odometry frame's forward axis."""
     return math.pi / 2.0 - frame.heading_enu_rad
@@ -298,7 +293,7 @@ def vio_odometry_fields(sample: VioSample, frame: VioFrame) -> dict[str, Any]:
     q_enu_flu = quat_from_euler_zyx(euler[0], euler[1], euler[2])
     heading_ned = _frd_heading_ned_rad(frame)
     # a vector in NED is turned by -heading to read it in the frame whose forward is heading
-    x_f, y_r, z_d = _rotate_z(enu_to_ned(sample.pos_enu_m), -heading_ned)
+    x_f, y_r, z_d = rotate_about_z(enu_to_ned(sample.pos_enu_m), -heading_ned)
     half = -heading_ned / 2.0
     q_frame_ned = (math.cos(half), 0.0, 0.0, math.sin(half))
     q_frame_frd = quat_multiply(q_frame_ned, quat_enu_flu_to_ned_frd(q_enu_flu))
@@ -337,7 +332,7 @@ def vio_odometry_to_enu(msg: Any, frame: VioFrame) -> tuple[Vec3, Vec3, Vec3]:
             f" LOCAL_FRD/BODY_FRD ({MAV_FRAME_LOCAL_FRD}/{MAV_FRAME_BODY_FRD})"
         )
     heading_ned = _frd_heading_ned_rad(frame)
-    pos_enu = ned_to_enu(_rotate_z((f("x"), f("y"), f("z")), heading_ned))
+    pos_enu = ned_to_enu(rotate_about_z((f("x"), f("y"), f("z")), heading_ned))
     half = heading_ned / 2.0
     q_ned_frd = quat_multiply((math.cos(half), 0.0, 0.0, math.sin(half)), tuple(f("q")))
     try:
