@@ -251,8 +251,6 @@ class AidedEstimator:
         # ends at the next sample; None before the first step was applied
         self._thrust_acc: Vec3 | None = None
         self._thrust_z = 0.0
-        self._w = (0.0, 0.0, 0.0)  # the corrected disturbance estimates of this step
-        self._w_dot_xy = (0.0, 0.0)
 
     def start(self, nav: VehicleState) -> None:
         for kin, p, v in zip(self.kin, nav.pos_enu_m, nav.vel_enu_mps):
@@ -304,12 +302,11 @@ class AidedEstimator:
         the prefilter holds it (used at the first sample only)."""
         z, vz = self.kin[2].correct(nav.pos_enu_m[2], nav.vel_enu_mps[2])
         w = self._measured(self.dist_z, acc_enu_mps2, 2, thrust_acc_z_mps2)[0]
-        self._w = (self._w[0], self._w[1], w)
         return z, vz, w
 
     def z_applied(self, thrust_acc_z_mps2: float) -> None:
         """``thrust_acc_z_mps2``: the applied vertical thrust acceleration minus gravity."""
-        self.kin[2].predict(thrust_acc_z_mps2 + self._w[2])
+        self.kin[2].predict(thrust_acc_z_mps2 + self.dist_z.estimate[0])
         self.dist_z.predict(0.0)
         self._thrust_z = thrust_acc_z_mps2
 
@@ -325,8 +322,6 @@ class AidedEstimator:
             p, v = self.kin[axis].correct(nav.pos_enu_m[axis], nav.vel_enu_mps[axis])
             w = self._measured(obs, acc_enu_mps2, axis, f_xy[axis])
             out.append((p, v, f_xy[axis] + w[0], f_dot_xy[axis] + w[1], w[2]))
-        self._w = (self.dist_x.estimate[0], self.dist_y.estimate[0], self._w[2])
-        self._w_dot_xy = (self.dist_x.estimate[1], self.dist_y.estimate[1])
         return out[0], out[1]
 
     def xy_applied(
@@ -340,9 +335,10 @@ class AidedEstimator:
         del snap_input
         half = 0.5 * self._dt
         mid = []
-        for axis in (0, 1):
+        for axis, obs in ((0, self.dist_x), (1, self.dist_y)):
             f_mid = f_xy[axis] + half * f_dot_xy[axis]
-            self.kin[axis].predict(f_mid + self._w[axis] + half * self._w_dot_xy[axis])
+            w, w_dot = obs.estimate[0], obs.estimate[1]
+            self.kin[axis].predict(f_mid + w + half * w_dot)
             mid.append(f_mid)
         self.dist_x.predict(0.0)
         self.dist_y.predict(0.0)

@@ -103,3 +103,21 @@ def test_a_flight_diverging_on_absurd_noise_never_raises(variant, sigma_m) -> No
             plant.step(commands, (0.0, 0.0, 0.0), DT_S)
         except (ValueError, OverflowError):
             break  # the plant's own trigonometry met a tumbling state: the flight is over
+
+
+def test_a_runaway_estimate_is_counted_held_and_restarted() -> None:
+    """Given an aided FESO whose disturbance estimate has run away to infinity (as in a
+    flight diverging on noise), the step counts a numeric fault and returns the last good
+    output instead of a non-number; the next step starts the estimators again from the fix
+    and gives finite inputs."""
+    controller = _controller("feso", 1.0)
+    ref = FlatReference.hold(HOME, 0.0)
+    good = controller.update(0.0, VehicleState.hover(HOME), ref)
+    controller.estimator.dist_x.predicted = [math.inf, 0.0, 0.0]
+    accel = (0.0, 0.0, -VEHICLE.gravity_mps2)  # level and unaccelerated, FRD
+    held = controller.update(DT_S, VehicleState.hover(HOME), ref, accel)
+    assert held is good
+    assert controller.numeric_faults == 1
+    after = controller.update(2 * DT_S, VehicleState.hover(HOME), ref, accel)
+    assert _finite(after), after
+    assert controller.numeric_faults == 1
