@@ -38,4 +38,8 @@ def test_quick_tuning_writes_the_trade_off_the_choice_and_the_margins(tmp_path: 
     for line in margins:
         m = re.search(r"\| (\d+) ms \| (\d\.\d\d)-(\d\.\d\d) x nominal", line)
         assert m, line
-        assert float(m.group(2)) <= 1.0 <= float(m.group(3)), line
+        low, high = float(m.group(2)), float(m.group(3))
+        # the bisection starts from the nominal plant, which every chosen design flies; a range
+        # that is only the nominal point means the search found no tolerated model error
+        assert low <= 1.0 <= high, line
+        assert low < 1.0 or high > 1.0, line
