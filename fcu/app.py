@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from fcu.control.controllers import CONTROLLERS
+from fcu.estimation.onboard import NAV_SOURCES
 from fcu.fcu_node import AUTOPILOT_COMPONENT_ID, FcuLinks, FcuNode
 from fcu.fcu_params import FcuParams, controller_type
 from fcu.telemetry.flight_log import FlightLog
@@ -48,6 +49,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sysid", type=int, default=None, help="system id (default 1+instance)")
     p.add_argument("--rate", type=float, default=400.0, help="control rate in Hz (= sim rate)")
     p.add_argument("--controller", choices=CONTROLLERS, default="feso")
+    p.add_argument(
+        "--nav",
+        choices=NAV_SOURCES,
+        default="ekf",
+        help="fly on the onboard estimator (ekf, default) or on the simulator's solution (ideal)",
+    )
     p.add_argument("--gcs-port", type=int, default=None, help="default 14550")
     p.add_argument("--api-port", type=int, default=None, help="default 14540+instance")
     p.add_argument("--sim-port", type=int, default=None, help="default 4560+instance")
@@ -154,6 +161,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ltp=LocalTangentPlane(),
         flight_log=flight_log,
         signing_key=signing_key,
+        nav_source=args.nav,
     )
     del signing_key  # the links hold it; nothing else may
     if flight_log is not None:
@@ -205,6 +213,7 @@ def open_flight_log(
         "recorded_by": "fcu",
         "system_id": str(system_id),
         "controller": args.controller,
+        "nav": args.nav,
         "rate_hz": f"{args.rate:g}",
         "dt_s": repr(1.0 / args.rate),
         "seed": str(args.seed),

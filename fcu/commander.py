@@ -79,10 +79,11 @@ class ArmCheck:
 
     nav_ok: bool
     sim_ok: bool
+    nav_reason: str = ""  # why the navigation is not ready (the estimator's reason)
 
     def refusal(self) -> str | None:
         if not self.nav_ok:
-            return "arm refused: no navigation"
+            return f"arm refused: {self.nav_reason or 'no navigation'}"
         if not self.sim_ok:
             return "arm refused: no simulator data"
         return None

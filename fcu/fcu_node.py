@@ -28,6 +28,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fcu.commander import ArmCheck, Commander
 from fcu.control.flat_gains import FlatGains
 from fcu.control.loop import IDLE, ControlLoop, LoopOutput
+from fcu.estimation.ekf_params import EkfParams
+from fcu.estimation.onboard import NAV_SOURCES, OnboardNavigation
 from fcu.fcu_params import FcuParams, controller_name
 from fcu.mission.failsafe import LinkWatch
 from fcu.mission.nav_params import NavParams
@@ -61,6 +63,7 @@ from sim_bridge.common.geodesy import LocalTangentPlane
 from sim_bridge.common.state import Vec3, VehicleState
 from sim_bridge.common.step_costs import TURN_AROUND, StepCosts
 from sim_bridge.plant.vehicle import VehicleParams
+from sim_bridge.sensors.vio import VioFrame
 from sim_bridge.wire import hil_codec
 from sim_bridge.wire.codec import layout_of, pack_frame
 from sim_bridge.wire.link import Router, UdpLink, message_target
@@ -101,7 +104,10 @@ class FcuNode:
         ltp: LocalTangentPlane,
         flight_log: FlightLog | None = None,
         signing_key: bytes | None = None,
+        nav_source: str = "ideal",
     ) -> None:
+        if nav_source not in NAV_SOURCES:
+            raise ValueError(f"navigation source {nav_source!r} is not one of {NAV_SOURCES}")
         self.links = links
         # ground truth: logged, never flown on (PX4 only publishes it as *_groundtruth); the
         # log reads the SIM_TRUTH array from its frame
@@ -115,8 +121,18 @@ class FcuNode:
         self.ltp = ltp
         self.dt_s = 1.0 / rate_hz
         self.params = ParameterServer(
-            [fcu_params, VehicleParams(), FlatGains(), NavParams()], guard=flight_guard(self)
+            [fcu_params, VehicleParams(), FlatGains(), NavParams(), EkfParams()],
+            guard=flight_guard(self),
         )
+        self.nav_source = nav_source
+        # the estimator (--nav ekf): built from the EKF2_* rows at start; the pad, home and
+        # the odometry's frame are the simulator's conventions (home is the ENU origin on the
+        # landing site, the vehicle faces east on the pad, the odometry starts aligned with it)
+        self.onboard: OnboardNavigation | None = None
+        if nav_source == "ekf":
+            self.onboard = OnboardNavigation(
+                self.params.table(EkfParams), VehicleParams().gravity_mps2
+            )
         self.missions = MissionServer()
         self.navigator = Navigator(NavParams(), ltp)
         self.streams = StreamScheduler()
@@ -207,7 +223,10 @@ class FcuNode:
         # waiting for us, any silence measured is this process's own (descheduled)
         owed = self._pending_usec is not None
         fresh = fresh and (recent or owed or self.sim_data_waiting())
-        return ArmCheck(nav_ok=self.nav is not None and fresh, sim_ok=fresh)
+        onboard = self.onboard
+        if onboard is None:
+            return ArmCheck(nav_ok=self.nav is not None and fresh, sim_ok=fresh)
+        return ArmCheck(nav_ok=onboard.ready and fresh, sim_ok=fresh, nav_reason=onboard.reason)
 
     def start_flight_clock(self) -> None:
         """The vehicle is armed: the flight clock counts from this step if it is not running."""
@@ -382,18 +401,27 @@ class FcuNode:
             self.counters.forwarded += 1
 
     def _from_sim(self, kind: str, msg: mavlink2.MAVLink_message) -> None:
+        onboard = self.onboard
         if kind == "ODOMETRY" and hil_codec.is_vio_odometry(msg):
-            # the visual odometry is a raw sensor, not the navigation solution: counted and
-            # logged until the estimator of the navigation issue fuses it
+            # the visual odometry is a raw sensor, not the navigation solution
             self.counters.vio_fixes += 1
             if self.flight_log is not None:
                 self.flight_log.sensor_message(msg)
+            if onboard is not None:
+                try:
+                    onboard.vision(hil_codec.vio_odometry_to_sample(msg, VioFrame()))
+                except hil_codec.HilCodecError:
+                    self.counters.rejected_nav += 1
         elif kind == "DISTANCE_SENSOR":
-            # likewise the rangefinder: counted and logged, for the estimator to come
             self.counters.range_samples += 1
             if self.flight_log is not None:
                 self.flight_log.sensor_message(msg)
+            if onboard is not None:
+                onboard.range(hil_codec.distance_sensor_to_sample(msg))
         elif kind == "ODOMETRY":
+            if onboard is not None:
+                return  # the simulator's solution: not flown on with the estimator
+
             try:
                 nav = hil_codec.odometry_to_state(msg)
             except hil_codec.HilCodecError:
@@ -422,6 +450,8 @@ class FcuNode:
             else:
                 self._pending_usec = msg.time_usec
                 self.accel_frd_mps2 = hil_codec.hil_sensor_accel(msg)
+                if onboard is not None:
+                    self._estimate_step(onboard, msg)
         elif kind not in _HIL_MESSAGES:
             self.router.learn(msg, self.links.hil)
             self._forward(self.links.hil, msg)
@@ -429,6 +459,16 @@ class FcuNode:
                 self.flight_log.message(msg)
                 if kind == "STATUSTEXT":
                     self.flight_log.status(msg.severity, msg.text, "sim")
+
+    def _estimate_step(self, onboard: OnboardNavigation, msg: mavlink2.MAVLink_message) -> None:
+        """The step's IMU sample into the estimator; its current state is what flies."""
+        sample = hil_codec.hil_sensor_to_imu(msg)
+        if sample is not None:
+            onboard.imu(sample)
+        state = onboard.state
+        if state is not None and self.nav is None:
+            self.sys_status_due = True  # levelled: the health changes from now on
+        self.nav = state
 
     def _control_step(self, time_usec: int, woke_s: float) -> None:
         """Answer the step of ``time_usec``, whose datagram this loop turn read after its
@@ -451,6 +491,10 @@ class FcuNode:
             t0 = t1
             out = self.loop.step(t_s, nav, nav_out.reference, armed, self.accel_frd_mps2)
         self.last_output = out
+        if self.onboard is not None and (
+            out.commands.upper_rotor != 0.0 or out.commands.lower_rotor != 0.0
+        ):
+            self.onboard.lift_off()  # the simulator's lift-off rule (sim_core.advance)
         t1 = clock()
         costs.add("controller", t1 - t0)
         fields = hil_codec.actuator_controls_fields(out.commands, time_usec, self.commander.armed)

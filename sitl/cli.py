@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from fcu.control.controllers import CONTROLLERS
+from fcu.estimation.onboard import NAV_SOURCES
 from fcu.telemetry.flight_log import FlightLog
 from gcs.fly import DEFAULT_FLIGHT_TIMEOUT_S, DEFAULT_MISSION_PATH, fly_mission
 from gcs.link import GcsError, GcsLink
@@ -109,6 +110,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="robustness case: 20 ms actuator lag, +50 %% rotational damping, "
         "1 cm smooth navigation error",
     )
+    sim.add_argument(
+        "--nav",
+        choices=NAV_SOURCES,
+        default="ideal",
+        help="what the controller flies on: the simulator's navigation solution (ideal, the"
+        " default, whose figure-eight tables stay comparable) or the FCU's estimator on the"
+        " simulated IMU, rangefinder and visual odometry (ekf)",
+    )
     sim.add_argument("--report", type=Path, default=None, help="also write the report as JSON")
     sim.add_argument(
         "--campaign",
@@ -183,6 +192,8 @@ def format_report(report: SimulationReport) -> str:
         f"  flight            {report.sim_time_s:9.2f} s at {report.rate_hz:g} Hz"
         f" ({report.steps} steps){'  DIVERGED' if report.diverged else ''}",
         f"  RMSE 3D           {mm(report.rmse_m)}",
+        f"  navigation        {mm(report.nav_rmse_m)} RMS vs truth ({report.nav}),"
+        f" control {1e3 * report.control_rmse_m:.2f} mm RMS vs reference",
         f"  RMSE xy / z       {mm(report.rmse_xy_m)} / {1e3 * report.rmse_z_m:.2f} mm",
         f"  max error         {mm(report.max_error_m)}",
         f"  w_xy estimate err {pct(report.disturbance_estimate_rel_rmse)} of RMS true disturbance",
@@ -221,6 +232,7 @@ def simulate_config(args: argparse.Namespace) -> SimulationConfig:
         rate_hz=args.rate if args.rate is not None else 400.0,
         seed=args.seed if args.seed is not None else (profile.seed or 0),
         robust=args.robust,
+        nav=args.nav,
     )
 
 

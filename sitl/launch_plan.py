@@ -15,6 +15,7 @@ from datetime import datetime
 from pathlib import Path
 
 from fcu.control.controllers import CONTROLLERS
+from fcu.estimation.onboard import NAV_SOURCES
 from sim_bridge import arg_types
 from sim_bridge.common.speed_factor import parse_speed
 from sim_bridge.environment.gust_profile import CALM_NAMES
@@ -41,6 +42,14 @@ def add_sitl_arguments(
         "--instance", type=arg_types.instance, default=0, help="shifts every port by i"
     )
     parser.add_argument("--controller", choices=CONTROLLERS, default="feso")
+    parser.add_argument(
+        "--nav",
+        choices=NAV_SOURCES,
+        default="ekf",
+        help="what the controller flies on: the FCU's estimator on the simulated sensors"
+        " (ekf, default) or the simulator's navigation solution (ideal: truth plus its error"
+        " model, for controller studies)",
+    )
     parser.add_argument(
         "--gusts",
         default=gusts_default,
@@ -170,6 +179,7 @@ def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> La
         f"--sysid={sysid}",
         f"--rate={args.rate:g}",
         f"--controller={args.controller}",
+        f"--nav={args.nav}",
         f"--sim-port={ports.sim}",
         f"--gcs-bind-port={ports.gcs_bind}",
         f"--gcs-port={ports.gcs_remote}",
@@ -188,7 +198,8 @@ def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> La
         ]
         fcu_args += [f"--sim-param={a}" for a in assignments]
     banner = (
-        f"mars-sitl: vehicle {sysid} (instance {i}), {args.controller}, speed {speed},"
+        f"mars-sitl: vehicle {sysid} (instance {i}), {args.controller}, nav {args.nav},"
+        f" speed {speed},"
         f" {args.rate:g} Hz\n"
         f"  GCS link  udp 127.0.0.1:{ports.gcs_bind} -> 127.0.0.1:{ports.gcs_remote}\n"
         f"  API link  udp 127.0.0.1:{ports.api_bind} -> 127.0.0.1:{ports.api_remote}\n"

@@ -22,6 +22,8 @@ from fcu.control.flat_gains import FlatGains
 from fcu.control.loop import LoopOutput
 from fcu.control.mixer import mix
 from fcu.control.pid import PidGains
+from fcu.estimation.ekf_params import EkfParams
+from fcu.estimation.onboard import NAV_SOURCES
 from fcu.guidance.reference import FlatReference, Trajectory
 from fcu.telemetry.flight_log import FlightLog
 from sim_bridge.common.frames import rates_frd_to_flu
@@ -43,6 +45,7 @@ from sim_bridge.sensors.navigation import ROBUST_BANDWIDTH_RAD_S, NavigationErro
 from sim_bridge.sim_core import USEC_PER_S
 from sim_bridge.sim_params import SimParams
 from sim_bridge.wire.truth_record import TruthSample
+from sitl.onboard_navigation import InProcessNavigation
 
 # The robustness case of CONTROL.md §9.
 ROBUST_ACTUATOR_LAG_S = 0.020
@@ -80,8 +83,18 @@ class SimulationConfig:
     # the true plant's u2..u4 lag (s) instead of the nominal (or the robust case's 20 ms);
     # None leaves it as it is
     actuator_lag_s: float | None = None
+    # what the controller flies on: "ideal" (the navigation solution above: truth plus the
+    # error and noise fields) or "ekf" (the FCU's estimator on the simulator's IMU,
+    # rangefinder and visual odometry of ``sensors``, sitl.onboard_navigation)
+    nav: str = "ideal"
+    sensors: SimParams | None = None  # the SIM_* sensor rows for "ekf"; None: the defaults
 
     def __post_init__(self) -> None:
+        if self.nav not in NAV_SOURCES:
+            raise ValueError(f"nav must be one of {NAV_SOURCES}, got {self.nav!r}")
+        noise_fields = (self.nav_sigma_m, self.nav_pos_noise_sigma_m, self.nav_vel_noise_sigma_mps)
+        if self.nav == "ekf" and (self.robust or any(noise_fields) or self.nav_fix_rate_hz):
+            raise ValueError("the navigation error fields are the ideal path's: not with ekf")
         if self.robust and self.nav_sigma_m != 0.0:
             raise ValueError("nav_sigma_m cannot be combined with the robust case's own error")
         for name in ("mass_scale", "damping_scale", "nav_sigma_m"):
@@ -130,6 +143,11 @@ class SimulationReport:
     diverged: bool
     saturated_steps: int
     actuator_activity_rad_s2: float
+    nav: str = "ideal"
+    # the navigation the controller flew on against the truth (nav_rmse_m) and the reference
+    # against it (control_rmse_m); rmse_m is the truth against the reference
+    nav_rmse_m: float = math.nan
+    control_rmse_m: float = math.nan
 
     def to_json(self) -> dict[str, object]:
         """The report as JSON-ready values; a non-finite figure (a diverged flight) is null."""
@@ -253,7 +271,10 @@ def simulate(
         plant_params = dataclasses.replace(plant_params, actuator_lag_s=config.actuator_lag_s)
     gains = config.flat_gains or FlatGains()
     # a third child leaves the first two as they were: flights without the noise are unchanged
-    rng_gusts, rng_nav, rng_fix, rng_imu = np.random.default_rng(config.seed).spawn(4)
+    # (spawn(n) begins with the children of spawn(4): the ekf path's sensors leave them as
+    # they were)
+    children = np.random.default_rng(config.seed).spawn(7)
+    rng_gusts, rng_nav, rng_fix, rng_imu = children[:4]
     controller = make_controller(config.controller, nominal, dt, gains, config.pid_gains)
     if flight_log is not None and hasattr(controller, "tracing"):
         controller.tracing = True
@@ -273,6 +294,18 @@ def simulate(
         gravity_mps2=plant_params.gravity_mps2,
     )
     reads_imu = isinstance(controller, FlatController) and controller.gains.aided
+    onboard = None
+    if config.nav == "ekf":
+        onboard = InProcessNavigation(
+            config.sensors or SimParams(),
+            EkfParams(),
+            plant_params.gravity_mps2,
+            dt,
+            (rng_imu, *children[4:]),
+            plant.state,
+            plant.last_acc_enu_mps2,
+        )
+    nav_sq = control_sq = 0.0
 
     tracking = TrackingAccumulator()
     ctrl_s = 0.0
@@ -281,12 +314,17 @@ def simulate(
     for k in range(steps):
         t = k * dt
         wind = gusts.wind_at(t, truth.pos_enu_m)
-        nav = navigation.measure(t, truth)
-        if noisy_fix:
-            nav = fix_noise.measure(nav)
         ref = config.trajectory.reference_at(t)
         accel = None
-        if reads_imu or config.imu_noise:
+        if onboard is not None:
+            nav = onboard.step(k, truth, plant.last_acc_enu_mps2)
+            assert onboard.last_imu is not None
+            accel = onboard.last_imu.accel_frd_mps2
+        else:
+            nav = navigation.measure(t, truth)
+            if noisy_fix:
+                nav = fix_noise.measure(nav)
+        if onboard is None and (reads_imu or config.imu_noise):
             sample = imu.measure(truth, plant.last_acc_enu_mps2, round(k * dt * USEC_PER_S))
             accel = sample.accel_frd_mps2
             if config.imu_noise:
@@ -298,6 +336,8 @@ def simulate(
 
         if not tracking.add_error(truth.pos_enu_m, ref.pos_enu_m):
             break
+        nav_sq += _squared_distance(nav.pos_enu_m, truth.pos_enu_m)
+        control_sq += _squared_distance(nav.pos_enu_m, ref.pos_enu_m)
         if out.disturbance_acc_enu_mps2 is not None:
             tracking.add_disturbance(
                 out.disturbance_acc_enu_mps2,
@@ -339,4 +379,11 @@ def simulate(
         diverged=figures.diverged,
         saturated_steps=figures.saturated_steps,
         actuator_activity_rad_s2=figures.actuator_activity_rad_s2,
+        nav=config.nav,
+        nav_rmse_m=math.sqrt(nav_sq / done) if done else math.nan,
+        control_rmse_m=math.sqrt(control_sq / done) if done else math.nan,
     )
+
+
+def _squared_distance(a: Vec3, b: Vec3) -> float:
+    return (a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2

@@ -97,6 +97,7 @@ class Estimator:
         self._waiting: dict[str, list[tuple[int, int, object]]] = {"range": [], "vision": []}
         self._seq = 0
         self._on_pad = True
+        self._rest_pos_enu_m: Vec3 | None = None  # at rest on the ground: held here
         self._steps = 0
         self._ev_ctrl = int(params.vision_control)
 
@@ -161,6 +162,27 @@ class Estimator:
                 self.params.tau_pos_s,
             )
         return True
+
+    def restart_clock(self) -> None:
+        """The next IMU sample only restarts the clock (after a pause the caller chose, e.g.
+        a hold on the pad): the time since the last one is not integrated."""
+        self._last_imu_usec = None
+
+    def leave_pad(self) -> None:
+        """The vehicle is leaving the pad: the zero-velocity and pad-position fusion stops
+        (it also stops at the first range or vision sample kept for fusion)."""
+        self._on_pad = False
+
+    def set_at_rest(self, at_rest: bool) -> None:
+        """The caller's rest detector: while at rest on the ground (after a landing, or
+        spooling up on the pad) zero velocity and the position where the rest began are
+        fused, as on the pad (PX4's zero-velocity update); without aiding near the ground
+        (no odometry below its floor, the rangefinder below its minimum) that is what keeps
+        the estimate from drifting."""
+        if not at_rest:
+            self._rest_pos_enu_m = None
+        elif self._rest_pos_enu_m is None and self.ekf is not None:
+            self._rest_pos_enu_m = self.ekf.pos_enu_m
 
     def push_range(self, sample: RangeInput, *, capture_stamped: bool = True) -> bool:
         """One rangefinder sample; False when it is not kept for fusion (counted)."""
@@ -239,7 +261,8 @@ class Estimator:
 
     def _fuse_due(self, t_horizon: int) -> None:
         self._steps += 1
-        if self._on_pad and self._steps % ZERO_VEL_EVERY == 0:
+        resting = self._on_pad or self._rest_pos_enu_m is not None
+        if resting and self._steps % ZERO_VEL_EVERY == 0:
             self._fuse_pad(t_horizon)
         waiting = self._waiting
         for _ in range(2 * int(self.params.buffer_len)):  # bounded: each pass removes one
@@ -284,7 +307,9 @@ class Estimator:
         self._apply(
             t,
             "pad_pos",
-            vector_model(POS, self.initial_pos_enu_m, ekf.pos_enu_m, var, (0, 1, 2)),
+            vector_model(
+                POS, self._rest_pos_enu_m or self.initial_pos_enu_m, ekf.pos_enu_m, var, (0, 1, 2)
+            ),
             ZERO_VEL_GATE_SD,
             None,
         )

@@ -73,6 +73,7 @@ CM_PER_M = 100.0
 
 HIL_CONTROLS_LEN = 16  # HIL_ACTUATOR_CONTROLS.controls is float[16]
 ODOMETRY_COVARIANCE_LEN = 21  # upper triangle of a 6x6 matrix
+_YAW_COVARIANCE_INDEX = 20  # the last diagonal element of that upper triangle
 
 # HIL_STATE_QUATERNION.xacc..zacc are in mG: thousandths of the standard Earth gravity
 # (common.xml), whatever planet the vehicle is on.
@@ -392,6 +393,55 @@ def hil_sensor_accel(msg: Any) -> Vec3 | None:
         return None
     accel = (float(msg.xacc), float(msg.yacc), float(msg.zacc))
     return accel if all(map(math.isfinite, accel)) else None
+
+
+def hil_sensor_to_imu(msg: Any) -> ImuSample | None:
+    """The IMU sample (body FRD) of a HIL_SENSOR message, stamped ``time_usec``, or None unless
+    both its accelerometer and gyro bits are set (PX4's rule: only updated fields are read).
+    Values are not checked here: the estimator counts a non-finite sample."""
+    needed = HIL_SENSOR_UPDATED_ACCEL | HIL_SENSOR_UPDATED_GYRO
+    if msg.fields_updated & needed != needed:
+        return None
+    return ImuSample(
+        int(msg.time_usec),
+        (float(msg.xacc), float(msg.yacc), float(msg.zacc)),
+        (float(msg.xgyro), float(msg.ygyro), float(msg.zgyro)),
+    )
+
+
+def distance_sensor_to_sample(msg: Any) -> RangeSample:
+    """The rangefinder sample of a DISTANCE_SENSOR message: the range of
+    :func:`distance_sensor_to_m` (None outside its stated range), stamped ``time_boot_ms``
+    (the capture time, to the millisecond the message carries), the variance it states (cm^2,
+    255 unknown: NaN)."""
+    covariance = msg.covariance
+    variance_m2 = (
+        math.nan if covariance >= DISTANCE_SENSOR_COVARIANCE_UNKNOWN else covariance / CM_PER_M**2
+    )
+    return RangeSample(
+        int(msg.time_boot_ms) * 1000, distance_sensor_to_m(msg), variance_m2, msg.signal_quality
+    )
+
+
+def vio_odometry_to_sample(msg: Any, frame: VioFrame) -> VioSample:
+    """The visual odometry fix of a VIO ODOMETRY message, in the odometry frame ``frame`` read
+    as ENU (:func:`vio_odometry_to_enu`), with the diagonal variances it states (position x,
+    velocity x, yaw) and its capture stamp. Raises :class:`HilCodecError` as that function."""
+    pos, vel, euler = vio_odometry_to_enu(msg, frame)
+    omega_flu = rates_frd_to_flu((msg.rollspeed, msg.pitchspeed, msg.yawspeed))
+    pose_cov, vel_cov = msg.pose_covariance, msg.velocity_covariance
+    return VioSample(
+        int(msg.time_usec),
+        pos,
+        vel,
+        euler,
+        body_rates_flu_to_euler_rates(euler, omega_flu),
+        float(pose_cov[0]),
+        float(vel_cov[0]),
+        float(pose_cov[_YAW_COVARIANCE_INDEX]),
+        int(msg.quality),
+        int(msg.reset_counter),
+    )
 
 
 def actuator_controls_fields(
