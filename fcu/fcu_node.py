@@ -29,6 +29,7 @@ from fcu.commander import ArmCheck, Commander
 from fcu.control.flat_gains import FlatGains
 from fcu.control.loop import IDLE, ControlLoop, LoopOutput
 from fcu.fcu_params import FcuParams, controller_name
+from fcu.health.failure_injection import FailureInjector, failure_rng
 from fcu.mission.failsafe import LinkWatch
 from fcu.mission.nav_params import NavParams
 from fcu.mission.navigator import (
@@ -137,6 +138,9 @@ class FcuNode:
         self.sys_status_due = False  # SYS_STATUS out of its 1 Hz turn (the health changed)
         self.gcs_watch = LinkWatch(fcu_params.gcs_timeout_s)
         self.sim_watch = LinkWatch(fcu_params.sim_timeout_s)
+        self.failures = FailureInjector(
+            failure_rng(system_id), enabled=fcu_params.failure_injection == 1
+        )
         self.nav: VehicleState | None = None
         self.accel_frd_mps2: Vec3 | None = None  # the step's accelerometer sample (HIL_SENSOR)
         self.nav_out: NavigatorOutput | None = None

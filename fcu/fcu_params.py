@@ -1,4 +1,4 @@
-"""The FCU's own parameter table: controller choice and failsafes.
+"""The FCU's own parameter table: controller choice, failsafes and failure injection.
 
 The other FCU tables are the nominal vehicle model
 (:class:`sim_bridge.plant.vehicle.VehicleParams`), the flat controllers' gains
@@ -18,6 +18,12 @@ GCS_ACTION_NONE = 0
 GCS_ACTION_HOLD = 1
 GCS_ACTION_RTL = 2
 GCS_ACTION_LAND = 3
+
+# FS_NAV_ACTION values: what the vehicle does in the air when the estimator loses its position
+# aiding (no visual odometry fix fused for its timeout). An IMU loss is not covered by it:
+# without the IMU there is no attitude, and the vehicle always lands at once.
+NAV_ACTION_WARN = 0
+NAV_ACTION_LAND = 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,6 +68,28 @@ class FcuParams:
         maximum=30.0,
         unit="s",
         description="wall time without simulator data before it is reported lost (CRITICAL)",
+    )
+    nav_action: int = param(
+        NAV_ACTION_LAND,
+        name="FS_NAV_ACTION",
+        minimum=0,
+        maximum=1,
+        unit="enum",
+        description="action on loss of position aiding in the air: 0 warn only, 1 land on"
+        " dead reckoning (IMU and rangefinder); an IMU loss always lands at once",
+        integer=True,
+    )
+    # PX4's SYS_FAILURE_EN (default 0; PX4 wants a reboot, here it acts at once): MAVSDK's
+    # Failure plugin reads it before it sends MAV_CMD_INJECT_FAILURE
+    failure_injection: int = param(
+        0,
+        name="SYS_FAILURE_EN",
+        minimum=0,
+        maximum=1,
+        unit="bool",
+        description="1 accepts MAV_CMD_INJECT_FAILURE (simulated sensor failures); 0 refuses it"
+        " and clears every failure in force",
+        integer=True,
     )
 
 

@@ -4,7 +4,7 @@ A service handles the MAVLink message types it claims (:attr:`Service.messages`)
 wall-clock duties in :meth:`Service.tick`. It reaches what the services share only through
 :class:`NodeContext`, the narrow view of the node below: the links and the router, sending to
 the ground and STATUSTEXT (one place for both: the node), the flight log, the flight clock,
-the navigation state, the counters and the cores.
+the navigation state, the counters and the cores (failure injection among them).
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fcu.commander import Commander
 from fcu.control.loop import ControlLoop
 from fcu.fcu_params import FcuParams
+from fcu.health.failure_injection import FailureInjector
 from fcu.mission.failsafe import LinkWatch
 from fcu.mission.navigator import Navigator, NavigatorOutput
 from fcu.mission.protocol import MissionServer
@@ -99,6 +100,7 @@ class NodeContext(Protocol):
     loop: ControlLoop
     gcs_watch: LinkWatch
     sim_watch: LinkWatch
+    failures: FailureInjector  # MAV_CMD_INJECT_FAILURE: the failures in force
     # the navigation state: the last good ODOMETRY (None before) and the navigator's last step
     nav: VehicleState | None
     nav_out: NavigatorOutput | None

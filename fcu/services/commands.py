@@ -4,6 +4,12 @@ The meaning is fcu.commander's; this service decodes the request, answers it wit
 COMMAND_ACK to its sender, says why by STATUSTEXT when the commander gives a sentence, and
 sends the messages the command asks for: AUTOPILOT_VERSION, HEARTBEAT, MESSAGE_INTERVAL, or
 any telemetry message by id.
+
+MAV_CMD_INJECT_FAILURE is answered by the failure injector (``node.failures``,
+fcu.health.failure_injection) instead: one COMMAND_ACK with its result, a WARNING STATUSTEXT
+with the reason when it is refused or when a failure is injected, INFO when one is cleared.
+param1 (unit) and param2 (type) are rounded to whole numbers as PX4 does (``lroundf``); an
+unset (NaN) param3 means instance 0, all.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fcu import commander as cmd
 from fcu.commander import CommandOutcome, CommandRequest
+from fcu.health.failure_injection import FailureInjector, FailureType, FailureUnit, MavResult
 from fcu.services.base import NodeContext
 from fcu.services.heartbeat import heartbeat_message
 from fcu.telemetry.messages import build_message
@@ -56,8 +63,12 @@ class CommandService:
             )
             request = CommandRequest(msg.command, tuple(map(float, params)))
         nav = node.nav or VehicleState.hover((0.0, 0.0, 0.0))
+        severity = None
         try:
-            outcome = node.commander.handle(node.t_s, nav, request)
+            if request.command == mavlink2.MAV_CMD_INJECT_FAILURE:
+                outcome, severity = inject_failure(node.failures, request.params)
+            else:
+                outcome = node.commander.handle(node.t_s, nav, request)
         except Exception as exc:  # the GCS is told FAILED instead of waiting for a timeout
             node.internal_error(kind, exc)
             outcome = CommandOutcome(cmd.FAILED)
@@ -74,11 +85,12 @@ class CommandService:
             )
         )
         if outcome.text:
-            severity = (
-                mavlink2.MAV_SEVERITY_INFO
-                if outcome.result == cmd.ACCEPTED
-                else mavlink2.MAV_SEVERITY_WARNING
-            )
+            if severity is None:
+                severity = (
+                    mavlink2.MAV_SEVERITY_INFO
+                    if outcome.result == cmd.ACCEPTED
+                    else mavlink2.MAV_SEVERITY_WARNING
+                )
             node.status(severity, outcome.text)
         for wanted in outcome.send:
             self._send_message_by_id(link, wanted.message_id, wanted.param)
@@ -117,3 +129,35 @@ class CommandService:
             self._node.system_id,
             [0] * 18,
         )
+
+
+def _whole(value: float) -> int | None:
+    """A command parameter as the whole number PX4 reads (``lroundf``); None when unset."""
+    return round(value) if math.isfinite(value) else None
+
+
+def inject_failure(
+    failures: FailureInjector, params: tuple[float, ...]
+) -> tuple[CommandOutcome, int]:
+    """MAV_CMD_INJECT_FAILURE: the injector's answer, and the severity of its STATUSTEXT
+    (WARNING for a refusal or an injected failure, INFO for a clearing)."""
+    unit, failure_type, instance = (_whole(p) for p in params[:3])
+    if failures.enabled and (unit is None or failure_type is None):
+        return (
+            CommandOutcome(
+                cmd.DENIED, "failure refused: param1 (unit) and param2 (type) must be numbers"
+            ),
+            mavlink2.MAV_SEVERITY_WARNING,
+        )
+    answer = failures.command(
+        -1 if unit is None else unit,
+        -1 if failure_type is None else failure_type,
+        0 if instance is None else instance,
+    )
+    if answer.result is not MavResult.ACCEPTED:
+        severity = mavlink2.MAV_SEVERITY_WARNING
+    elif failures.mode(FailureUnit(unit)) is FailureType.OK:  # cleared
+        severity = mavlink2.MAV_SEVERITY_INFO
+    else:
+        severity = mavlink2.MAV_SEVERITY_WARNING
+    return CommandOutcome(int(answer.result), answer.text), severity

@@ -2,7 +2,8 @@
 
 Answered with PARAM_VALUE by sim_bridge.wire.param_service over the node's ParameterServer:
 after a set to every ground station, otherwise to the asker; a refused set is also said by
-STATUSTEXT. A changed table is handed to the cores that use it. :func:`flight_guard` is the
+STATUSTEXT. A changed table is handed to the cores that use it (SYS_FAILURE_EN to the failure
+injector). :func:`flight_guard` is the
 rule of what may not change in flight.
 """
 
@@ -70,3 +71,6 @@ class ParameterService:
         node.navigator.params = params.table(NavParams)
         node.gcs_watch.timeout_s = fcu_params.gcs_timeout_s
         node.sim_watch.timeout_s = fcu_params.sim_timeout_s
+        # SYS_FAILURE_EN = 0 clears the failures in force: each clearing is said
+        for text in node.failures.set_enabled(fcu_params.failure_injection == 1):
+            node.status(mavlink2.MAV_SEVERITY_INFO, text)
