@@ -104,6 +104,10 @@ def vio_params(sim: SimParams) -> VioParams:
         yaw_walk=sim.vio_yaw_walk,
         min_agl_m=sim.vio_min_agl_m,
         drop=sim.vio_drop,
+        slip_t_s=sim.vio_slip_t_s,
+        desync_t_s=sim.vio_desync_t_s,
+        desync_ms=sim.vio_desync_ms,
+        desync_rate_ms_per_s=sim.vio_desync_rate,
     )
 
 

@@ -65,6 +65,10 @@ SENSOR_PARAMS = (
     "SIM_VIO_YRW",
     "SIM_VIO_MIN_AGL",
     "SIM_VIO_DROP",
+    "SIM_VIO_SLIP_T",
+    "SIM_VIO_DSYNC_T",
+    "SIM_VIO_DSYNC_MS",
+    "SIM_VIO_DSYNC_RT",
 )
 # what a flight is flown with from lift-off to touchdown: refused in flight
 GROUND_ONLY_PARAMS = (SEED_PARAM, *PLANT_PARAMS, *NAV_PARAMS, *SENSOR_PARAMS)
@@ -391,6 +395,52 @@ class SimParams:
         description=(
             "probability of losing a fix per camera frame over good texture (0 = none; derived"
             " 0-1 %, navigation.md 6.2); poor texture adds to it; before lift-off only"
+        ),
+    )
+    # Ingenuity's two camera-timing incidents (navigation.md 1.4), on the flight clock
+    vio_slip_t_s: float = param(
+        0.0,
+        name="SIM_VIO_SLIP_T",
+        minimum=0.0,
+        maximum=3600.0,
+        unit="s",
+        description=(
+            "flight 6: the camera frame at this flight time is lost and every later image"
+            " carries the timestamp of the frame before it (0 = off); before lift-off only"
+        ),
+    )
+    vio_desync_t_s: float = param(
+        0.0,
+        name="SIM_VIO_DSYNC_T",
+        minimum=0.0,
+        maximum=3600.0,
+        unit="s",
+        description=(
+            "flight 53: from this flight time on the camera's stamps are off the IMU's clock by"
+            " SIM_VIO_DSYNC_MS + SIM_VIO_DSYNC_RT * (t - SIM_VIO_DSYNC_T) (0 = off); before"
+            " lift-off only"
+        ),
+    )
+    vio_desync_ms: float = param(
+        0.0,
+        name="SIM_VIO_DSYNC_MS",
+        minimum=-1000.0,
+        maximum=1000.0,
+        unit="ms",
+        description=(
+            "flight 53: the step of the camera's stamp offset at SIM_VIO_DSYNC_T (> 0: stamped"
+            " later than captured); before lift-off only"
+        ),
+    )
+    vio_desync_rate: float = param(
+        0.0,
+        name="SIM_VIO_DSYNC_RT",
+        minimum=-100.0,
+        maximum=100.0,
+        unit="ms/s",
+        description=(
+            "flight 53: how fast the camera's stamp offset grows after SIM_VIO_DSYNC_T; before"
+            " lift-off only"
         ),
     )
 

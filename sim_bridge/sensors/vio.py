@@ -27,6 +27,19 @@ per camera frame one block of 10 normals (3 + 3 white, 3 + 1 walk) when any inte
 nonzero, and one uniform from ``rng_loss`` when the loss probability is strictly between 0 and
 1. The walks advance at every frame in flight, fix or no fix. On the pad the vehicle is below
 the minimum height anyway, so nothing is made there.
+
+Two scenario knobs replay Ingenuity's camera-timing incidents (navigation.md §1.4), both on
+the flight clock (the grid index in flight times the step) and both off at 0:
+
+* ``slip_t_s`` (flight 6): the first camera frame at or after it is lost without a trace (no
+  fix, no ``reset_counter`` bump: the pipeline did not know), and every later fix carries
+  the capture time of the frame before its own, one frame period too early.
+* ``desync_t_s`` (flight 53): from then on each fix's stamp is off its capture time by
+  ``desync_ms + desync_rate_ms_per_s * (t - desync_t_s)`` (> 0: stamped later than captured),
+  a camera clock that lost its sync to the IMU's; a stamp never goes below 0.
+
+Neither draws nor changes anything but the stamps (the fixes are still of the true state at
+the capture time), so a flight with them off is the flight without them, bit for bit.
 """
 
 from __future__ import annotations
@@ -57,14 +70,29 @@ class VioParams:
     yaw_walk: float = 0.0011  # rad/sqrt(s)
     min_agl_m: float = 1.0
     drop: float = 0.0  # per frame over good texture
+    slip_t_s: float = 0.0  # flight 6: one frame lost, later stamps one frame early (0 off)
+    desync_t_s: float = 0.0  # flight 53: camera stamps off the IMU clock from then (0 off)
+    desync_ms: float = 0.0  # the offset's step at desync_t_s
+    desync_rate_ms_per_s: float = 0.0  # and its growth after it
 
     def __post_init__(self) -> None:
-        for name in ("latency_s", "pos_sigma_m", "vel_sigma_mps", "pos_walk", "yaw_walk"):
+        for name in (
+            "latency_s",
+            "pos_sigma_m",
+            "vel_sigma_mps",
+            "pos_walk",
+            "yaw_walk",
+            "slip_t_s",
+            "desync_t_s",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"visual odometry {name} must be finite and >= 0, got {value}")
         if not 0.0 <= self.drop <= 1.0:
             raise ValueError(f"visual odometry drop must be from 0 to 1, got {self.drop}")
+        for name in ("desync_ms", "desync_rate_ms_per_s"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"visual odometry {name} must be finite")
 
     @property
     def draws_noise(self) -> bool:
@@ -84,7 +112,8 @@ class VioFrame:
 
 @dataclass(frozen=True, slots=True)
 class VioSample:
-    """One fix in ENU (drift included), stamped with its image's capture time."""
+    """One fix in ENU (drift included), stamped with its image's capture time (unless a
+    timing scenario is on: :meth:`Vio.stamp_usec`)."""
 
     time_usec: int
     pos_enu_m: Vec3
@@ -117,6 +146,7 @@ class Vio:
         if params.draws_noise and rng is None:
             raise ValueError("visual odometry with nonzero noise needs a numpy Generator")
         self.params = params
+        self.dt_s = float(dt_s)
         self.texture = texture
         self.ground_alt_m = float(ground_alt_m)
         self._rng = rng
@@ -139,6 +169,7 @@ class Vio:
         self.frames = 0
         self.fixes = 0
         self.lost = 0  # frames in flight above the minimum height that gave no fix
+        self.slip_usec: int | None = None  # capture time of the frame lost to the slip
 
     @property
     def latency_steps(self) -> int:
@@ -150,14 +181,18 @@ class Vio:
         """The fix that arrives at ``step`` (None on steps without one); takes a camera frame
         of the true ``state`` when due."""
         if self._schedule.capture_due(step, grid_index, noisy):
-            fix = self._frame(time_usec, state, noisy)
+            flight_t_s = grid_index * self.dt_s if noisy else None
+            fix = self._frame(time_usec, state, noisy, flight_t_s)
             if fix is not None:
                 self._schedule.send_later(fix)
         return self._schedule.arrived()
 
-    def _frame(self, time_usec: int, state: VehicleState, noisy: bool) -> VioSample | None:
+    def _frame(
+        self, time_usec: int, state: VehicleState, noisy: bool, flight_t_s: float | None
+    ) -> VioSample | None:
         p = self.params
         self.frames += 1
+        previous_usec = self._last_frame_usec
         row = (0.0,) * 10
         if noisy:
             if p.draws_noise:
@@ -173,6 +208,14 @@ class Vio:
                 )
                 self._drift_yaw_rad += root_dt * row[9]
             self._last_frame_usec = time_usec
+        slipped = (
+            p.slip_t_s > 0.0
+            and flight_t_s is not None
+            and self.slip_usec is None
+            and flight_t_s >= p.slip_t_s
+        )
+        if slipped:
+            self.slip_usec = time_usec
         east, north, up = state.pos_enu_m
         texture = self.texture.texture_at(east, north)
         if up - self.ground_alt_m < p.min_agl_m:
@@ -182,13 +225,33 @@ class Vio:
             self.lost += 1
             self._tracking = False
             return None
+        if slipped:  # lost unnoticed: the odometry goes on tracking as if it had it
+            self.lost += 1
+            return None
         if self._first_fix_usec is None:
             self._first_fix_usec = time_usec
         elif not self._tracking:
             self.reset_counter = (self.reset_counter + 1) % RESET_COUNTER_MODULO
         self._tracking = True
         self.fixes += 1
-        return self._fix(time_usec, state, texture, row)
+        stamp_usec = self.stamp_usec(time_usec, previous_usec, flight_t_s)
+        return self._fix(time_usec, stamp_usec, state, texture, row)
+
+    def stamp_usec(
+        self, capture_usec: int, previous_usec: int | None, flight_t_s: float | None
+    ) -> int:
+        """The stamp a fix captured at ``capture_usec`` carries: its capture time, but for
+        the slip (the previous frame's capture time once a frame was lost to it) and the
+        desynchronisation (an offset from ``desync_t_s`` of flight on)."""
+        p = self.params
+        stamp = capture_usec
+        if self.slip_usec is not None and capture_usec > self.slip_usec:
+            assert previous_usec is not None  # the slipped frame itself came before
+            stamp = previous_usec
+        if p.desync_t_s > 0.0 and flight_t_s is not None and flight_t_s >= p.desync_t_s:
+            offset_ms = p.desync_ms + p.desync_rate_ms_per_s * (flight_t_s - p.desync_t_s)
+            stamp = max(0, stamp + round(offset_ms * 1e3))
+        return stamp
 
     def _survives(self, texture: float, noisy: bool) -> bool:
         """Whether the frame gives a fix: lost with probability 1 - t (1 - drop)."""
@@ -202,7 +265,12 @@ class Vio:
         return float(self._rng_loss.random()) < keep
 
     def _fix(
-        self, time_usec: int, state: VehicleState, texture: float, row: list[float] | tuple
+        self,
+        time_usec: int,
+        stamp_usec: int,
+        state: VehicleState,
+        texture: float,
+        row: list[float] | tuple,
     ) -> VioSample:
         p = self.params
         c, s = math.cos(self._drift_yaw_rad), math.sin(self._drift_yaw_rad)
@@ -213,7 +281,7 @@ class Vio:
         assert self._first_fix_usec is not None
         age_s = (time_usec - self._first_fix_usec) * 1e-6
         return VioSample(
-            time_usec=time_usec,
+            time_usec=stamp_usec,
             pos_enu_m=(
                 c * x - s * y + bx + row[0],
                 s * x + c * y + by + row[1],

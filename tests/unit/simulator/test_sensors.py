@@ -34,7 +34,7 @@ from sim_bridge.sensors.texture_profile import (
     resolve_texture_profile,
 )
 from sim_bridge.sensors.vio import Vio, VioParams
-from sim_bridge.sim_core import SimCore
+from sim_bridge.sim_core import SimCore, vio_params
 from sim_bridge.sim_params import SimParams
 
 DT_S = 1.0 / 400.0
@@ -205,6 +205,84 @@ def test_vio_drops_fixes_over_featureless_ground_and_counts_the_reset() -> None:
     assert 5 < len(half) < 25
     assert got[-1][1].reset_counter >= 1
     assert {s.reset_counter for e, s in got if e < 20.0} == {0}
+
+
+def _vio_run(params: VioParams, steps: int = 800, seed: int = 8) -> tuple[Vio, list]:
+    """(the odometry, its (arrival step, fix) list) hovering at 5 m for ``steps`` steps,
+    no latency: a fix's capture time is its arrival step's time."""
+    vio = Vio(
+        params,
+        DT_S,
+        np.random.default_rng(seed),
+        None,
+        texture=TextureProfile(),
+        ground_alt_m=0.0,
+    )
+    return vio, run_sensor(vio, [hover(5.0)] * steps)
+
+
+def test_vio_flight_6_slip_loses_one_frame_then_stamps_each_fix_one_frame_early() -> None:
+    """Given SIM_VIO_SLIP_T = 1 s: the first frame at or after 1 s of flight gives no fix and
+    no base reset; every later fix is stamped with the capture time of the frame before it;
+    the fixes themselves (their draws) are those of the flight without the slip."""
+    base = VioParams(latency_s=0.0)
+    _, clean = _vio_run(base)
+    vio, slipped = _vio_run(replace(base, slip_t_s=1.0))
+    captures = [k * USEC for k, _ in clean]  # latency 0: arrival step = capture step
+    lost = next(i for i, c in enumerate(captures) if c * 1e-6 >= 1.0)
+    assert vio.slip_usec == captures[lost]
+    assert len(slipped) == len(clean) - 1
+    assert [k for k, _ in slipped] == [k for i, (k, _) in enumerate(clean) if i != lost]
+    for i, (_, fix) in enumerate(slipped):
+        j = i if i < lost else i + 1  # the clean fix of the same frame
+        want_stamp = captures[j] if j < lost else captures[j - 1]
+        assert fix.time_usec == want_stamp, (i, fix.time_usec, want_stamp)
+        assert fix.pos_enu_m == clean[j][1].pos_enu_m  # same frame, same draws
+        assert fix.reset_counter == 0
+    # one frame period early: 30 Hz on the 400 Hz grid is 13 or 14 steps
+    early = {captures[j] - captures[j - 1] for j in range(lost + 1, len(captures))}
+    assert early <= {13 * USEC, 14 * USEC}, early
+
+
+def test_vio_flight_53_desync_offsets_the_stamps_by_a_step_and_a_growing_drift() -> None:
+    """Given SIM_VIO_DSYNC_T = 0.5 s, SIM_VIO_DSYNC_MS = 200, SIM_VIO_DSYNC_RT = 100 ms/s:
+    stamps before 0.5 s are the capture times; after it, capture + 200 ms + 100 ms/s of
+    flight since 0.5 s, so the offset has grown by 150 ms at 2 s."""
+    base = VioParams(latency_s=0.0)
+    _, clean = _vio_run(base)
+    _, late = _vio_run(replace(base, desync_t_s=0.5, desync_ms=200.0, desync_rate_ms_per_s=100.0))
+    assert len(late) == len(clean)
+    for (k, fix), (_, ref) in zip(late, clean):
+        t_s = k * DT_S
+        want_ms = 0.0 if t_s < 0.5 else 200.0 + 100.0 * (t_s - 0.5)
+        assert fix.time_usec - ref.time_usec == round(want_ms * 1e3), (k, fix.time_usec)
+        assert fix.pos_enu_m == ref.pos_enu_m
+    last_offset_ms = (late[-1][1].time_usec - clean[-1][1].time_usec) * 1e-3
+    assert last_offset_ms == pytest.approx(200.0 + 100.0 * (late[-1][0] * DT_S - 0.5))
+    # a large negative step never stamps before the epoch
+    _, early = _vio_run(replace(base, desync_t_s=0.1, desync_ms=-1000.0), steps=200)
+    assert min(f.time_usec for _, f in early) >= 0
+
+
+def test_vio_timing_knobs_are_simulator_parameters() -> None:
+    """The SIM_VIO_SLIP_T / SIM_VIO_DSYNC_* rows reach the odometry, off by default."""
+    assert vio_params(SimParams()) == VioParams()
+    sim = with_params(
+        SimParams(),
+        {
+            "SIM_VIO_SLIP_T": 20.0,
+            "SIM_VIO_DSYNC_T": 30.0,
+            "SIM_VIO_DSYNC_MS": 150.0,
+            "SIM_VIO_DSYNC_RT": -5.0,
+        },
+    )
+    got = vio_params(sim)
+    assert (got.slip_t_s, got.desync_t_s, got.desync_ms, got.desync_rate_ms_per_s) == (
+        20.0,
+        30.0,
+        150.0,
+        -5.0,
+    )
 
 
 def test_texture_profiles_parse_and_refuse() -> None:
