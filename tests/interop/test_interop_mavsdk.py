@@ -37,6 +37,7 @@ from mavsdk import (
     Vehicle,
 )
 from mavsdk.plugins.action import Action
+from mavsdk.plugins.failure import Failure, FailureError, FailureResult, FailureType, FailureUnit
 from mavsdk.plugins.ftp import Ftp, FtpResult
 from mavsdk.plugins.mission import Mission, MissionPlan
 from mavsdk.plugins.mission import MissionItem as PlanItem
@@ -332,6 +333,52 @@ def test_mavsdk_gets_and_sets_float_and_int_parameters(drone: Drone) -> None:
         assert back == other, (action, other, back)
     finally:
         drone.call("restore FS_GCS_ACTION", param.set_param_int, "FS_GCS_ACTION", action)
+
+
+# ---- failure injection ---------------------------------------------------------------------
+
+
+def test_failure_plugin_denied_until_sys_failure_en_then_injects(drone: Drone) -> None:
+    """Given SYS_FAILURE_EN 0 (the default), MAVSDK's Failure plugin gets DENIED: MAVSDK 4.x
+    reads SYS_FAILURE_EN itself only from a PX4 autopilot (failure_impl.cpp) and sends the
+    command to any other, so the refusal is the FCU's own, with its reason by STATUSTEXT.
+    Once MAVSDK set SYS_FAILURE_EN to 1, inject(VIO, OFF, 0) succeeds and the FCU says so, a
+    unit the vehicle lacks (GPS) is UNSUPPORTED, and OK clears it; SYS_FAILURE_EN is put back
+    to 0 whatever happens, so the flights below fly without failures."""
+    failure = Failure(drone.system)
+
+    def inject(unit: FailureUnit, kind: FailureType) -> FailureResult:
+        try:
+            return failure.inject(unit, kind, 0)
+        except FailureError as exc:
+            return exc.result
+
+    param = drone.param
+    assert drone.call("get SYS_FAILURE_EN", param.get_param_int, "SYS_FAILURE_EN") == 0
+    refused = inject(FailureUnit.SENSOR_VIO, FailureType.OFF)
+    assert refused == FailureResult.DENIED, refused
+    drone.wait(
+        "STATUSTEXT 'failure injection disabled (SYS_FAILURE_EN = 0)'",
+        lambda: list(drone.texts),
+        lambda texts: "failure injection disabled (SYS_FAILURE_EN = 0)" in texts,
+        TELEMETRY_TIMEOUT_S,
+    )
+    drone.call("set SYS_FAILURE_EN 1", param.set_param_int, "SYS_FAILURE_EN", 1)
+    try:
+        injected = inject(FailureUnit.SENSOR_VIO, FailureType.OFF)
+        assert injected == FailureResult.SUCCESS, injected
+        drone.wait(
+            "STATUSTEXT 'failure injected: vio off'",
+            lambda: list(drone.texts),
+            lambda texts: any("failure injected: vio off" in t for t in texts),
+            TELEMETRY_TIMEOUT_S,
+        )
+        gps = inject(FailureUnit.SENSOR_GPS, FailureType.OFF)
+        assert gps == FailureResult.UNSUPPORTED, gps
+        cleared = inject(FailureUnit.SENSOR_VIO, FailureType.OK)
+        assert cleared == FailureResult.SUCCESS, cleared
+    finally:
+        drone.call("set SYS_FAILURE_EN 0", param.set_param_int, "SYS_FAILURE_EN", 0)
 
 
 # ---- mission transfers ---------------------------------------------------------------------
