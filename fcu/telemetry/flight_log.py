@@ -20,6 +20,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fcu.control.flat_controller import FlatController
 from fcu.control.loop import LoopOutput
+from fcu.estimation.estimator import Estimate
+from fcu.estimation.measurements import Innovation
 from fcu.guidance.reference import FlatReference
 from fcu.telemetry import log_records as rec
 from logs import foxglove_schemas as fox
@@ -83,6 +85,10 @@ class FlightLog:
         self._wall0_s = time.monotonic()
         self._mode: tuple[bool, str, int] | None = None
         self._wrote_static_tf = False
+        self._est_channel: LogChannel | None = None
+        self._innovation_channel: LogChannel | None = None
+        # base_frd_est is the estimator's pose once it has one, else the nav solution flown
+        self._estimator_pose = False
 
     def _log_time(self) -> int:
         return topics.log_time_ns(self.time_usec)
@@ -176,11 +182,48 @@ class FlightLog:
                 feso_channels = self._feso_channels or self._open_feso_channels()
                 messages += zip(feso_channels, map(encode, observers.values()))
             r.write_many(log_time, messages)
-        if time_usec >= self._next_tf_usec:
+        if not self._estimator_pose and time_usec >= self._next_tf_usec:
             self._next_tf_usec = time_usec + TF_PERIOD_USEC
             pose = _pose_ned(nav.pos_enu_m, nav.euler_rad)
             self._transform(fox.FRAME_BASE_FRD_EST, topics.TOPIC_POSE_EST, pose)
         r.maybe_flush(log_time)
+
+    # ---- navigation estimator -----------------------------------------------------------
+
+    def estimator_state(self, time_usec: int, estimate: Estimate) -> None:
+        """The estimator's output at the control step ``time_usec`` (its log_time; pass the
+        step's, as :meth:`step` gets it, so that the estimate meets that step's truth and
+        reference in the log) on ``/fcu/est/state``. From the first call on, the estimate's
+        pose is the ``base_frd_est`` frame and ``/viz/pose_est`` (50 Hz), which until then
+        show the nav solution :meth:`step` flies on: one pose of what the FCU believes."""
+        channel = self._est_channel
+        if channel is None:
+            channel = self._est_channel = self._json_channel(
+                topics.TOPIC_EST_STATE, "mars.fcu.EstimatorState", rec.ESTIMATOR_STATE_SCHEMA
+            )
+        self.recorder.write(
+            channel,
+            topics.log_time_ns(time_usec),
+            self._encode(rec.estimator_state_record(time_usec, estimate)),
+        )
+        self._estimator_pose = True
+        if time_usec >= self._next_tf_usec:
+            self._next_tf_usec = time_usec + TF_PERIOD_USEC
+            state = estimate.state
+            pose = _pose_ned(state.pos_enu_m, state.euler_rad)
+            self._transform(fox.FRAME_BASE_FRD_EST, topics.TOPIC_POSE_EST, pose, time_usec)
+
+    def innovations(self, items: Iterable[Innovation]) -> None:
+        """Each of ``items`` (the innovations tested since the last call: each one once) on
+        ``/fcu/est/innovations``, with log_time its own fusion time."""
+        channel = self._innovation_channel
+        write, encode, record = self.recorder.write, self._encode, rec.innovation_record
+        for item in items:
+            if channel is None:
+                channel = self._innovation_channel = self._json_channel(
+                    topics.TOPIC_EST_INNOVATIONS, "mars.fcu.Innovation", rec.INNOVATION_SCHEMA
+                )
+            write(channel, topics.log_time_ns(item.time_usec), encode(record(item)))
 
     def _open_ctrl_channels(self) -> tuple[LogChannel, ...]:
         """``/fcu/ctrl/ref`` and the loops' channels, registered at the first control step."""

@@ -2,11 +2,12 @@
 
 One function per topic of LOGGING.md that the flight stack fills: what the controller was
 asked (``/fcu/ctrl/ref``), what it computed (``/fcu/ctrl/<loop>``, ``/fcu/feso/<axis>``), what
-it commanded (``/fcu/ctrl/output``), what it believed (``/fcu/nav/state``) and what really
-happened (``/sim/truth/state``, ``/sim/env/gust``). Both the SITL's FCU and the in-process
-runner log through these, so the two logs read the same. Every record carries ``t_s``, the
-flight clock (simulated seconds since arming, or since the start of an in-process run), and
-``time_usec``, the simulator's clock.
+it commanded (the loop records' commands), what its estimator believed (``/fcu/est/state``,
+``/fcu/est/innovations``) and what really happened (``/sim/truth/state``, ``/sim/env/gust``).
+Both the SITL's FCU and the in-process runner log through these, so the two logs read the
+same. Every record carries ``time_usec``, the simulator's clock; all but the estimator's also
+carry ``t_s``, the flight clock (simulated seconds since arming, or since the start of an
+in-process run), which the estimator does not keep.
 
 The schemas keep to what Foxglove reads (one type per field, no null): a number that is not
 finite, and with it a number array holding one, is left out of its message when it is encoded
@@ -21,6 +22,8 @@ from typing import Any
 
 from fcu.control.control_types import ControlOutput
 from fcu.control.flat_controller import FlatController, FlatTrace
+from fcu.estimation.estimator import Estimate
+from fcu.estimation.measurements import Innovation
 from fcu.guidance.reference import FlatReference
 from logs.json_values import LEFT_OUT, LEFT_OUT_ARRAY
 from sim_bridge.common.state import VehicleState
@@ -279,6 +282,76 @@ def observer_records(
             "disturbance_mps2": disturbance,
         }
     return records
+
+
+# ---- what the estimator believed ------------------------------------------------------------
+# ``/fcu/est/state`` at the control rate: the estimate the controller reads (the output
+# predictor's current state) with the delayed filter's 1-sigma accuracies. ``time_usec`` is
+# the control step's (the log_time), ``estimate_time_usec`` the instant the estimate is for.
+# ``/fcu/est/innovations``: one message per measurement axis the filter tested, fused or
+# rejected, stamped with its fusion time (behind the control step by the fusion horizon).
+
+ESTIMATOR_STATE_SCHEMA = object_schema(
+    "mars.fcu.EstimatorState",
+    {
+        "time_usec": "integer",
+        "estimate_time_usec": "integer",
+        "pos_enu_m": "vec3",
+        "vel_enu_mps": "vec3",
+        "euler_rad": "vec3",
+        "pos_std_enu_m": "vec3",
+        "vel_std_enu_mps": "vec3",
+        "aligned": "boolean",
+    },
+)
+INNOVATION_SCHEMA = object_schema(
+    "mars.fcu.Innovation",
+    {
+        "time_usec": "integer",
+        "sensor": "string",
+        "axis": "integer",
+        "innovation": "number",
+        "variance": "number",
+        "test_ratio": "number",
+    },
+)
+# new dicts: the kinds' schemas are shared by every record
+INNOVATION_SCHEMA["properties"]["sensor"] = {
+    "type": "string",
+    "description": "range, vision_pos, vision_vel, vision_yaw, zero_vel or pad_pos",
+}
+INNOVATION_SCHEMA["properties"]["test_ratio"] = {
+    "type": "number",
+    "description": f"innovation^2 / (gate^2 * variance), above 1: rejected; {LEFT_OUT}",
+}
+
+
+def estimator_state_record(time_usec: int, estimate: Estimate) -> Record:
+    """``/fcu/est/state``; the estimate's tuples are written as they are (orjson writes a
+    tuple as an array), so nothing is copied."""
+    state = estimate.state
+    return {
+        "time_usec": time_usec,
+        "estimate_time_usec": estimate.time_usec,
+        "pos_enu_m": state.pos_enu_m,
+        "vel_enu_mps": state.vel_enu_mps,
+        "euler_rad": state.euler_rad,
+        "pos_std_enu_m": estimate.pos_std_enu_m,
+        "vel_std_enu_mps": estimate.vel_std_enu_mps,
+        "aligned": estimate.aligned,
+    }
+
+
+def innovation_record(item: Innovation) -> Record:
+    """One ``/fcu/est/innovations`` message."""
+    return {
+        "time_usec": item.time_usec,
+        "sensor": item.sensor,
+        "axis": item.axis,
+        "innovation": item.innovation,
+        "variance": item.variance,
+        "test_ratio": item.test_ratio,
+    }
 
 
 # ---- what really happened -------------------------------------------------------------------
