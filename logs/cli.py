@@ -82,7 +82,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--progress", action="store_true", help="draw the progress bar even off a terminal"
     )
 
-    plot = sub.add_parser("plot", help="overview figure of the flight (PNG)")
+    plot = sub.add_parser(
+        "plot",
+        help="overview figure of the flight (PNG), and the estimate vs truth when logged",
+    )
     plot.add_argument("file", type=Path)
     plot.add_argument("-o", "--output", type=Path, help="PNG path (default FILE with .png)")
 
@@ -206,6 +209,8 @@ def run_plot(args: argparse.Namespace) -> int:
     print(f"wrote {result.path} ({', '.join(result.panels_with_data)})")
     if result.panels_without_data:
         print(f"panels without data: {', '.join(result.panels_without_data)}")
+    if result.estimate_path is not None:
+        print(f"wrote {result.estimate_path} (position estimate vs truth, ±2σ)")
     return EXIT_OK
 
 

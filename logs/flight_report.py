@@ -8,8 +8,10 @@ run gives back its report's figures.
 
 Topics read (JSON): ``/sim/truth/state`` (``pos_enu_m``, ``disturbance_acc_enu_mps2``, the
 disturbance actually applied), ``/fcu/ctrl/ref`` (``pos_enu_m``, the FCU's own reference),
-``/fcu/ctrl/xy`` (``u_roll_pitch_rad_s2``, ``saturated_roll_pitch``, ``disturbance_mps2``),
-``/fcu/ctrl/z`` (``saturated``, ``disturbance_mps2``) and ``/fcu/ctrl/yaw`` (``saturated``).
+``/fcu/ctrl/xy`` (``u_roll_pitch_rad_s2``, ``saturated_roll_pitch``, ``disturbance_mps2``,
+``meas_pos_m``), ``/fcu/ctrl/z`` (``saturated``, ``disturbance_mps2``, ``meas_pos_m``),
+``/fcu/ctrl/yaw`` (``saturated``) and, when the log has it, ``/fcu/est/state``
+(``pos_enu_m``).
 The disturbance estimate is read from the loop records, not from ``/fcu/feso/<axis>``: they
 hold the controller's output as it is (left out when it estimates none) for every controller,
 while the FESO records exist only for the flat controllers and write a missing estimate as 0.
@@ -34,6 +36,16 @@ Which instants count, and how truth and reference are joined:
   rotor commands, which is the FCU's first armed step (``t_s = 0`` there). So at one
   log_time the truth's ``t_s`` is the reference's ``t_s - dt``.
 
+The navigation figures (:class:`NavFigures`) split that error: truth - reference =
+(truth - estimate) + (estimate - reference), the navigation's part (``nav_rmse_m``) and the
+controller's (``control_rmse_m``), over the same steps as the tracking figures. The estimate
+is the estimator's ``/fcu/est/state`` (``pos_enu_m``) joined on the same log_time when the log
+has that topic; otherwise it is the nav solution the controller flew on, which every loop
+record holds (``meas_pos_m`` of ``/fcu/ctrl/xy`` and ``/fcu/ctrl/z``: the simulator's
+navigation solution in a flight on the ideal navigation path, or the in-process runner's
+noisy truth). A step whose estimate is missing or not finite is left out of these figures
+only (``NavFigures.steps`` counts those used); with none left they are None.
+
 A reference instant that lacks its truth or one of its loop records (possible only in a
 damaged or recovered log) is skipped and counted in ``FlightFigures.skipped_steps``. As in the
 runner, a step whose error reaches ``DIVERGENCE_ERROR_M`` ends the accumulation. SITL truth
@@ -49,7 +61,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from logs.reader import LogError, LogFile, decode_json, open_log
-from logs.topics import METADATA_RUN, NS_PER_S, TOPIC_CTRL_PREFIX, TOPIC_TRUTH, sim_time_s
+from logs.topics import (
+    METADATA_RUN,
+    NS_PER_S,
+    TOPIC_CTRL_PREFIX,
+    TOPIC_EST_STATE,
+    TOPIC_TRUTH,
+    sim_time_s,
+)
 from sim_bridge.common.tracking_metrics import TrackingAccumulator, TrackingFigures
 
 TOPIC_REF = TOPIC_CTRL_PREFIX + "ref"
@@ -67,6 +86,49 @@ LIFTOFF_CLEARANCE_M = 0.01
 # The lift-off figure covers this long after lift-off: in a side wind the vehicle, which could
 # not tilt on its skids, drifts downwind and returns within about two seconds.
 LIFTOFF_WINDOW_S = 5.0
+
+
+# Where the navigation figures' estimate comes from (NavFigures.source).
+NAV_FROM_ESTIMATOR = "estimator"  # /fcu/est/state
+NAV_FROM_CONTROLLER_INPUT = "controller_input"  # meas_pos_m of the loop records
+
+
+@dataclass(frozen=True, slots=True)
+class NavFigures:
+    """The tracking error split at the estimate the controller flew on (or the estimator's).
+
+    ``nav_rmse_m``: RMS of |estimate - truth| (3D); ``control_rmse_m``: RMS of
+    |estimate - reference|; both over ``steps`` control steps, those of the tracking figures
+    whose estimate is in the log. ``source`` is ``NAV_FROM_ESTIMATOR`` or
+    ``NAV_FROM_CONTROLLER_INPUT``.
+    """
+
+    source: str
+    nav_rmse_m: float
+    control_rmse_m: float
+    steps: int
+
+
+class _NavAccumulator:
+    __slots__ = ("_sq_control", "_sq_nav", "steps")
+
+    def __init__(self) -> None:
+        self._sq_nav = 0.0
+        self._sq_control = 0.0
+        self.steps = 0
+
+    def add(self, est: list[float], truth: list[float], ref: list[float]) -> None:
+        if not all(map(math.isfinite, est)):
+            return  # left out of the log: no estimate at this step
+        self._sq_nav += sum((e - t) ** 2 for e, t in zip(est, truth, strict=True))
+        self._sq_control += sum((e - r) ** 2 for e, r in zip(est, ref, strict=True))
+        self.steps += 1
+
+    def figures(self, source: str) -> NavFigures | None:
+        if self.steps == 0:
+            return None
+        n = self.steps
+        return NavFigures(source, math.sqrt(self._sq_nav / n), math.sqrt(self._sq_control / n), n)
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,6 +149,8 @@ class FlightFigures:
     # None when the flight did not start from rest on the pad (truth logged before the first
     # reference) or never left it
     liftoff_max_error_xy_m: float | None = None
+    # the error split at the estimate; None when no used step has one in the log
+    nav: NavFigures | None = None
 
     @property
     def steps(self) -> int:
@@ -121,15 +185,15 @@ def _check_topics(log: LogFile) -> None:
             )
 
 
-def _instants(log: LogFile) -> Iterator[tuple[int, dict[str, Record]]]:
-    """(log_time, record per topic) of every instant, in time order.
+def _instants(log: LogFile, topics: tuple[str, ...]) -> Iterator[tuple[int, dict[str, Record]]]:
+    """(log_time, record per topic) of every instant of ``topics``, in time order.
 
     The reader yields messages in log_time order, so the records of one instant are
     contiguous and only one instant is held at a time, however long the flight.
     """
     current: int | None = None
     records: dict[str, Record] = {}
-    for message in log.iter_messages(REPORT_TOPICS):
+    for message in log.iter_messages(topics):
         if message.log_time != current:
             if records and current is not None:
                 yield current, records
@@ -197,7 +261,10 @@ def flight_figures(log: LogFile | str | os.PathLike[str]) -> FlightFigures:
     liftoff: int | None = None  # log_time of lift-off
     liftoff_error_m = 0.0
     window_ns = round(LIFTOFF_WINDOW_S * NS_PER_S)
-    for log_time, records in _instants(log):
+    nav = _NavAccumulator()
+    with_estimator = TOPIC_EST_STATE in log.channels
+    topics = (*REPORT_TOPICS, TOPIC_EST_STATE) if with_estimator else REPORT_TOPICS
+    for log_time, records in _instants(log, topics):
         ref = records.get(TOPIC_REF)
         truth = records.get(TOPIC_TRUTH)
         if ref is None:
@@ -214,6 +281,7 @@ def flight_figures(log: LogFile | str | os.PathLike[str]) -> FlightFigures:
         last = log_time
         pos = _numbers(truth, TOPIC_TRUTH, "pos_enu_m", 3, log_time)
         ref_pos = _numbers(ref, TOPIC_REF, "pos_enu_m", 3, log_time)
+        nav.add(_estimate(records, with_estimator, log_time), pos, ref_pos)
         if not tracking.add_error(pos, ref_pos):
             break  # lost, as the runner stops there
         if liftoff is None and pad_alt_m is not None and pos[2] - pad_alt_m > LIFTOFF_CLEARANCE_M:
@@ -249,4 +317,17 @@ def flight_figures(log: LogFile | str | os.PathLike[str]) -> FlightFigures:
         dt_s=dt_s,
         skipped_steps=skipped,
         liftoff_max_error_xy_m=liftoff_error_m if liftoff is not None else None,
+        nav=nav.figures(NAV_FROM_ESTIMATOR if with_estimator else NAV_FROM_CONTROLLER_INPUT),
     )
+
+
+def _estimate(records: dict[str, Record], with_estimator: bool, log_time: int) -> list[float]:
+    """The estimated position of one control step (NaN where the log has none): the
+    estimator's when the log has its topic, else the loop records' measurement."""
+    if with_estimator:
+        est = records.get(TOPIC_EST_STATE)
+        if est is None:
+            return [math.nan] * 3
+        return _numbers(est, TOPIC_EST_STATE, "pos_enu_m", 3, log_time)
+    x, y = _numbers(records[TOPIC_XY], TOPIC_XY, "meas_pos_m", 2, log_time)
+    return [x, y, _number(records[TOPIC_Z], TOPIC_Z, "meas_pos_m", log_time)]

@@ -9,6 +9,12 @@ Topics read (JSON): ``/sim/truth/state`` (``pos_enu_m``, ``rotor_commands`` = up
 cyclic roll, cyclic pitch after saturation, ``disturbance_acc_enu_mps2``), ``/fcu/ctrl/ref``
 (``pos_enu_m``, ``yaw_rad``), ``/fcu/feso/<x|y|z>`` (``disturbance_mps2``) and ``/fcu/events``
 (``kind == "item_reached"`` with ``seq`` and ``pos_enu_m``).
+
+When the log has the estimator's ``/fcu/est/state`` (``pos_enu_m``, ``pos_std_enu_m``), a
+second figure beside the overview (``<name>_estimate.png``): per axis, the estimate against
+the truth with the estimate's ±2σ band, and the estimate's error (estimate - truth,
+the truth interpolated to the estimate's instants) with the same band around zero and the
+share of the samples inside it.
 """
 
 from __future__ import annotations
@@ -21,14 +27,23 @@ from typing import Any
 import numpy as np
 
 from logs.reader import LogError, LogFile, decode_json
-from logs.topics import TOPIC_CTRL_PREFIX, TOPIC_EVENTS, TOPIC_FESO_PREFIX, TOPIC_TRUTH, sim_time_s
+from logs.topics import (
+    TOPIC_CTRL_PREFIX,
+    TOPIC_EST_STATE,
+    TOPIC_EVENTS,
+    TOPIC_FESO_PREFIX,
+    TOPIC_TRUTH,
+    sim_time_s,
+)
 
 TOPIC_REF = TOPIC_CTRL_PREFIX + "ref"
 FESO_AXES = ("x", "y", "z")
 FESO_TOPICS = {axis: TOPIC_FESO_PREFIX + axis for axis in FESO_AXES}
-PLOT_TOPICS = (TOPIC_TRUTH, TOPIC_REF, TOPIC_EVENTS, *FESO_TOPICS.values())
+PLOT_TOPICS = (TOPIC_TRUTH, TOPIC_REF, TOPIC_EVENTS, *FESO_TOPICS.values(), TOPIC_EST_STATE)
 PANELS = ("top view", "altitude", "tracking error", "disturbance", "rotor commands", "cyclic")
 AXIS_COLOURS = {"x": "tab:red", "y": "tab:green", "z": "tab:blue"}
+ENU_AXES = ("east", "north", "up")
+BAND_SIGMAS = 2.0  # the band drawn around the estimate: ±2σ holds 95 % of a consistent error
 
 
 @dataclass
@@ -62,6 +77,8 @@ class FlightData:
     ref_pos: _Series = field(default_factory=_Series)
     feso: dict[str, _Series] = field(default_factory=lambda: {a: _Series() for a in FESO_AXES})
     waypoints: list[tuple[int, tuple[float, float, float]]] = field(default_factory=list)
+    est_pos: _Series = field(default_factory=_Series)
+    est_pos_std: _Series = field(default_factory=_Series)
 
 
 def load_flight(log: LogFile) -> FlightData:
@@ -90,6 +107,11 @@ def load_flight(log: LogFile) -> FlightData:
                 data.waypoints.append((int(obj.get("seq", len(data.waypoints))), tuple(pos)))
         elif message.topic in feso_axis:
             data.feso[feso_axis[message.topic]].add(t, obj.get("disturbance_mps2"), 1)
+        elif message.topic == TOPIC_EST_STATE:
+            pos, std = obj.get("pos_enu_m"), obj.get("pos_std_enu_m")
+            if isinstance(pos, list) and isinstance(std, list):  # the band needs both
+                data.est_pos.add(t, pos, 3)
+                data.est_pos_std.add(t, std, 3)
     return data
 
 
@@ -208,15 +230,87 @@ def _commands(ax, data: FlightData, columns: tuple[int, int], names: tuple[str, 
     return True
 
 
+def _estimate_axis(ax_pos, ax_err, data: FlightData, i: int) -> None:
+    """One axis of the estimate figure: estimate and truth; the error, both with ±2σ."""
+    name = ENU_AXES[i]
+    t, est = data.est_pos.arrays()
+    _, std = data.est_pos_std.arrays()
+    band = BAND_SIGMAS * std[:, i]
+    ax_pos.fill_between(
+        t,
+        est[:, i] - band,
+        est[:, i] + band,
+        color="tab:orange",
+        alpha=0.3,
+        lw=0,
+        label=f"estimate ±{BAND_SIGMAS:g}σ",
+    )
+    ax_pos.plot(t, est[:, i], color="tab:orange", lw=1.0, label="estimate")
+    ax_pos.set_ylabel(f"{name} [m]")
+    ax_pos.grid(True, alpha=0.3)
+    ax_err.set_ylabel(f"{name} error [m]")
+    if not data.truth_pos:
+        ax_pos.legend(loc="best", fontsize=8)
+        _no_data(ax_err, f"{TOPIC_TRUTH}")
+        return
+    t_true, pos = data.truth_pos.arrays()
+    ax_pos.plot(t_true, pos[:, i], "--", color="tab:blue", lw=1.0, label="truth")
+    ax_pos.legend(loc="best", fontsize=8)
+    inside = (t >= t_true[0]) & (t <= t_true[-1])
+    if not inside.any():
+        _no_data(ax_err, "estimate and truth do not overlap in time")
+        return
+    t, est_i, band = t[inside], est[inside, i], band[inside]
+    err = est_i - np.interp(t, t_true, pos[:, i])
+    ax_err.fill_between(
+        t, -band, band, color="tab:orange", alpha=0.3, lw=0, label=f"±{BAND_SIGMAS:g}σ"
+    )
+    ax_err.plot(t, err, color="black", lw=0.8, label="estimate - truth")
+    within = 100.0 * float(np.mean(np.abs(err) <= band))
+    rms = float(np.sqrt(np.mean(err**2)))
+    ax_err.set_title(f"RMS {1e3 * rms:.1f} mm, {within:.1f} % inside ±{BAND_SIGMAS:g}σ", fontsize=9)
+    ax_err.grid(True, alpha=0.3)
+    ax_err.legend(loc="best", fontsize=8)
+
+
+def _plot_estimate(data: FlightData, title: str, output: Path, dpi: int) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(14, 10), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(3, 2, sharex=True)
+    for i in range(3):
+        _estimate_axis(axes[i, 0], axes[i, 1], data, i)
+    for ax in axes[2]:
+        ax.set_xlabel("sim time [s]")
+    fig.suptitle(f"{title}: position estimate ({TOPIC_EST_STATE}) vs truth")
+    _save(fig, output, dpi)
+
+
+def estimate_plot_path(output: Path) -> Path:
+    """Where the estimate figure of the overview ``output`` goes: ``<stem>_estimate<suffix>``."""
+    return output.with_name(f"{output.stem}_estimate{output.suffix}")
+
+
+def _save(fig, output: Path, dpi: int) -> None:
+    try:
+        fig.savefig(output, dpi=dpi, format="png")
+    except OSError as exc:
+        raise LogError(f"the plot cannot be written to {output} ({exc.strerror or exc})") from exc
+
+
 @dataclass(frozen=True)
 class PlotResult:
     path: Path
     panels_with_data: tuple[str, ...]
     panels_without_data: tuple[str, ...]
+    estimate_path: Path | None = None  # the estimate figure, when the log has an estimate
 
 
 def plot_flight(log: LogFile, output: Path, dpi: int = 110) -> PlotResult:
-    """Draw the overview of ``log`` into the PNG ``output``."""
+    """Draw the overview of ``log`` into the PNG ``output``, and the estimate figure
+    (:func:`estimate_plot_path`) when the log has the estimator's state."""
     # matplotlib is imported here, not at the top: every ``mars-sitl`` command imports this
     # module, and matplotlib alone took a quarter of a second of each start (the SITL's too)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -243,10 +337,11 @@ def plot_flight(log: LogFile, output: Path, dpi: int = 110) -> PlotResult:
     if not log.complete:
         title += ", recovered by streaming read"
     fig.suptitle(title)
-    try:
-        fig.savefig(output, dpi=dpi, format="png")
-    except OSError as exc:
-        raise LogError(f"the plot cannot be written to {output} ({exc.strerror or exc})") from exc
+    _save(fig, output, dpi)
+    estimate_path = None
+    if data.est_pos:
+        estimate_path = estimate_plot_path(output)
+        _plot_estimate(data, title, estimate_path, dpi)
     with_data = tuple(name for name, ok in zip(PANELS, status) if ok)
     without = tuple(name for name, ok in zip(PANELS, status) if not ok)
-    return PlotResult(output, with_data, without)
+    return PlotResult(output, with_data, without, estimate_path)

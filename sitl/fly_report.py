@@ -2,8 +2,14 @@
 
 The tracking figures come from the flight's MCAP log (:func:`logs.flight_report.flight_figures`):
 the simulator's truth against the FCU's own reference at the same step, over the steps the FCU
-flew a reference. The mission figures come from what the ground station saw
-(:class:`gcs.fly.FlightOutcome`). The plot is drawn from the same log.
+flew a reference. Over the same steps, ``nav_rmse_m`` (estimate vs truth) and
+``control_rmse_m`` (estimate vs reference) split that error at the estimate
+(:class:`logs.flight_report.NavFigures`): the estimator's ``/fcu/est/state`` when the log has
+it, else the nav solution the controller flew on (the loop records' measurement, on the ideal
+navigation path the simulator's navigation solution); ``nav_source`` says which
+(``estimator``, ``controller_input``), and all three are null when the log holds neither. The
+mission figures come from what the ground station saw (:class:`gcs.fly.FlightOutcome`). The
+plots are drawn from the same log.
 """
 
 from __future__ import annotations
@@ -14,7 +20,12 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from gcs.fly import FlightOutcome
-from logs.flight_report import LIFTOFF_WINDOW_S, flight_figures
+from logs.flight_report import (
+    LIFTOFF_WINDOW_S,
+    NAV_FROM_CONTROLLER_INPUT,
+    NAV_FROM_ESTIMATOR,
+    flight_figures,
+)
 from logs.plot import plot_flight
 from logs.reader import LogError, open_log
 
@@ -36,17 +47,23 @@ def fly_report(
     of the report: the true plant's model errors, the navigation error ...; empty for none).
     """
     report: dict[str, object] = {"controller": controller}
-    plot_path = log_path.with_suffix(".png")
+    plot_path: Path | None = log_path.with_suffix(".png")
+    estimate_plot_path: Path | None = None
     try:
         log = open_log(log_path)
         figures = flight_figures(log)
-        plot_flight(log, plot_path)
+        estimate_plot_path = plot_flight(log, plot_path).estimate_path
     except LogError as exc:
         report["log_error"] = str(exc)
         figures = None
         plot_path = None
     if figures is not None:
         report.update(dataclasses.asdict(figures.tracking))
+        nav = figures.nav
+        report["nav_rmse_m"] = None if nav is None else nav.nav_rmse_m
+        report["control_rmse_m"] = None if nav is None else nav.control_rmse_m
+        report["nav_source"] = None if nav is None else nav.source
+        report["nav_steps"] = 0 if nav is None else nav.steps
         report["sim_time_s"] = figures.flown_time_s
         report["liftoff_max_error_m"] = figures.liftoff_max_error_xy_m
     report.update(
@@ -70,11 +87,18 @@ def fly_report(
             "landed": outcome.landed,
             "log_path": str(log_path),
             "plot_path": None if plot_path is None else str(plot_path),
+            "estimate_plot_path": None if estimate_plot_path is None else str(estimate_plot_path),
         }
     )
     return {
         k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in report.items()
     }
+
+
+_NAV_WHAT = {
+    NAV_FROM_ESTIMATOR: "estimator",
+    NAV_FROM_CONTROLLER_INPUT: "nav solution flown",
+}
 
 
 def format_fly_report(report: dict[str, object]) -> str:
@@ -103,11 +127,14 @@ def format_fly_report(report: dict[str, object]) -> str:
         lines.append(f"  no figures: {report['log_error']}")
     else:
         rtf = report.get("real_time_factor")
+        nav_what = _NAV_WHAT.get(str(report.get("nav_source")), "no estimate in the log")
         lines += [
             f"  flown             {report['sim_time_s']:9.2f} s at {report['rate_hz']:g} Hz"
             f" ({report['steps']} steps with a reference)",
             f"  RMSE 3D           {mm('rmse_m')}   (truth vs the FCU reference, same step)",
             f"  RMSE xy / z       {mm('rmse_xy_m')} / {mm('rmse_z_m').strip()}",
+            f"  RMSE nav          {mm('nav_rmse_m')}   ({nav_what} vs truth)",
+            f"  RMSE control      {mm('control_rmse_m')}   ({nav_what} vs the FCU reference)",
             f"  max error         {mm('max_error_m')}",
             f"  lift-off error    {mm('liftoff_max_error_m')}   (horizontal, first"
             f" {LIFTOFF_WINDOW_S:g} s after lift-off)",
@@ -120,4 +147,6 @@ def format_fly_report(report: dict[str, object]) -> str:
     lines.append(f"  log               {report['log_path']}")
     if report.get("plot_path"):
         lines.append(f"  plot              {report['plot_path']}")
+    if report.get("estimate_plot_path"):
+        lines.append(f"  estimate plot     {report['estimate_plot_path']}")
     return "\n".join(lines)

@@ -37,7 +37,7 @@ import pytest
 from mcap.reader import make_reader
 from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import HOP_PLAN
-from test_flight_report import simulate_with_log
+from test_flight_report import simulate_with_log, write_estimated_flight
 from test_sitl_fly import FlyRun, fly
 
 from fcu.telemetry import log_records as flight_records
@@ -158,6 +158,8 @@ PROJECT_SCHEMAS = {
     "mars.fcu.Reference": flight_records.REFERENCE_SCHEMA,
     **{schema["title"]: schema for schema in flight_records.LOOP_SCHEMAS.values()},
     "mars.fcu.Observer": flight_records.OBSERVER_SCHEMA,
+    "mars.fcu.EstimatorState": flight_records.ESTIMATOR_STATE_SCHEMA,
+    "mars.fcu.Innovation": flight_records.INNOVATION_SCHEMA,
     "mars.sim.TruthState": flight_records.TRUTH_SCHEMA,
     "mars.sim.Gust": flight_records.GUST_SCHEMA,
     "mars.fcu.Mode": flight_records.MODE_SCHEMA,
@@ -457,6 +459,18 @@ def test_pid_records_validate_with_their_fields_left_out(pid_flight: LoggedFligh
     assert not any(key in r for r in z for key in ("error", "thrust_mps2", "disturbance_mps2"))
     # and the report reads the left-out estimate as "none" (no disturbance figure)
     assert flight_figures(pid_flight.path).tracking.disturbance_estimate_rel_rmse is None
+
+
+def test_the_estimator_topics_open_in_foxglove_and_validate(tmp_path: Path) -> None:
+    """A log with the estimator's state and innovations, written through FlightLog (the
+    flight's FCU does not log them yet): their channels are in the subset and every message
+    validates against its channel's own schema."""
+    estimated = read_log(write_estimated_flight(tmp_path / "est.mcap").path)
+    assert {"/fcu/est/state", "/fcu/est/innovations", "/viz/pose_est"} <= set(estimated.schemas)
+    assert estimated.schemas["/fcu/est/state"][0] == "mars.fcu.EstimatorState"
+    assert _channel_problems(estimated) == {}
+    failures, _ = _invalid(estimated)
+    assert failures == {}
 
 
 def _has_null(value: Any) -> bool:

@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
+from test_flight_report import write_estimated_flight
 from test_logs_reader import (
     FCU_TO_GCS,
     GCS_TO_FCU,
@@ -251,6 +252,35 @@ def test_plot_writes_a_png(flight: FlightLog, capsys: pytest.CaptureFixture[str]
     assert data.startswith(PNG_SIGNATURE)
     assert len(data) > 10_000
     assert "panels without data" not in capsys.readouterr().out
+
+
+def png_size(data: bytes) -> tuple[int, int]:
+    """(width, height) from a PNG's IHDR chunk, which follows the signature."""
+    assert data.startswith(PNG_SIGNATURE) and data[12:16] == b"IHDR"
+    return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+
+
+def test_plot_draws_the_estimate_against_the_truth(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Given a log with the estimator's state, plot writes the estimate figure beside the
+    overview and names it; a log without it (the fixture flight) gets none."""
+    flight = write_estimated_flight(tmp_path / "est.mcap")
+    out = tmp_path / "overview.png"
+    assert main(["plot", str(flight.path), "-o", str(out)]) == 0
+    estimate = tmp_path / "overview_estimate.png"
+    assert f"wrote {estimate} (position estimate vs truth" in capsys.readouterr().out
+    data = estimate.read_bytes()
+    # 14 x 10 inches at the plot's 110 dpi: the three axes, each with its error panel
+    assert png_size(data) == (1540, 1100)
+    # drawn, not empty: measured, a blank canvas of that size is 9 kB, its six empty axes
+    # 31 kB, and this figure 157 kB; 60 kB is twice the empty axes
+    assert len(data) > 60_000
+    assert png_size(out.read_bytes()) == (1540, 1320)  # the overview, 14 x 12 inches
+    fixture = write_flight_log(tmp_path / "plain.mcap", duration_s=0.5)
+    assert main(["plot", str(fixture.path)]) == 0
+    assert "position estimate" not in capsys.readouterr().out
+    assert not (tmp_path / "plain_estimate.png").exists()
 
 
 def test_plot_of_a_killed_log_and_of_partial_data(
