@@ -413,15 +413,20 @@ class FcuNode:
                 self.flight_log.sensor_message(msg)
             if onboard is not None:
                 try:
-                    onboard.vision(hil_codec.vio_odometry_to_sample(msg, VioFrame()))
+                    fix = hil_codec.vio_odometry_to_sample(msg, VioFrame())
                 except hil_codec.HilCodecError:
                     self.counters.rejected_nav += 1
+                    return
+                for each in self.failures.filter_vision(fix, now_usec=self.time_usec):
+                    onboard.vision(each)
         elif kind == "DISTANCE_SENSOR":
             self.counters.range_samples += 1
             if self.flight_log is not None:
                 self.flight_log.sensor_message(msg)
             if onboard is not None:
-                onboard.range(hil_codec.distance_sensor_to_sample(msg))
+                sample = hil_codec.distance_sensor_to_sample(msg)
+                for each in self.failures.filter_range(sample, now_usec=self.time_usec):
+                    onboard.range(each)
         elif kind == "ODOMETRY":
             if onboard is not None:
                 return  # the simulator's solution: not flown on with the estimator
@@ -453,8 +458,9 @@ class FcuNode:
                     )
             else:
                 self._pending_usec = msg.time_usec
-                self.accel_frd_mps2 = hil_codec.hil_sensor_accel(msg)
-                if onboard is not None:
+                if onboard is None:
+                    self.accel_frd_mps2 = hil_codec.hil_sensor_accel(msg)
+                else:
                     self._estimate_step(onboard, msg)
         elif kind not in _HIL_MESSAGES:
             self.router.learn(msg, self.links.hil)
@@ -465,10 +471,13 @@ class FcuNode:
                     self.flight_log.status(msg.severity, msg.text, "sim")
 
     def _estimate_step(self, onboard: OnboardNavigation, msg: mavlink2.MAVLink_message) -> None:
-        """The step's IMU sample into the estimator; its current state is what flies."""
+        """The step's IMU sample (through any injected failure) into the estimator, and its
+        accelerometer to the controller; the estimator's current state is what flies."""
         sample = hil_codec.hil_sensor_to_imu(msg)
-        if sample is not None:
-            onboard.imu(sample)
+        self.accel_frd_mps2 = None
+        for each in self.failures.filter_imu(sample) if sample is not None else ():
+            onboard.imu(each)
+            self.accel_frd_mps2 = each.accel_frd_mps2
         state = onboard.state
         if state is not None and self.nav is None:
             self.sys_status_due = True  # levelled: the health changes from now on
@@ -529,9 +538,22 @@ class FcuNode:
                     self.loop.controller,
                 )
                 log.mode(t_s, armed, nav_out.mode.px4_name, nav_out.landed_state)
+            if self.onboard is not None:
+                self._log_estimator(log, self.onboard, time_usec)
             costs.add("logging", clock() - t3)
         if nav_out is not None:
             self._navigator_events(nav_out)
+
+    @staticmethod
+    def _log_estimator(log: FlightLog, onboard: OnboardNavigation, time_usec: int) -> None:
+        """The step's estimate and the innovations tested since the last step."""
+        estimate = onboard.estimate
+        if estimate is not None:
+            log.estimator_state(time_usec, estimate)
+        tested = onboard.estimator.innovations
+        if tested:
+            log.innovations(tested)
+            tested.clear()
 
     def _navigator_events(self, nav_out: NavigatorOutput) -> None:
         if nav_out.landed_state != self._reported_landed_state:

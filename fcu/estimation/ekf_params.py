@@ -92,21 +92,24 @@ class EkfParams:
         unit="rad",
         description="1-sigma tilt after alignment (PX4 default)",
     )
+    # the LIDAR-Lite v3's +-2.5 cm (navigation.md §1), the simulator's SIM_RNG_NOISE; PX4's
+    # defaults (0.1 m + 5 % of the range) are for cheaper sensors and, 0.3 m at 4 m, let the
+    # odometry's height drift pull the estimate 10-15 cm off the ground
     range_noise_m: float = param(
-        0.1,
+        0.025,
         name="EKF2_RNG_NOISE",
         minimum=0.01,
         maximum=1.0,
         unit="m",
-        description="rangefinder noise, base (PX4 default; range noise = base + SFE x range)",
+        description="rangefinder noise, base (LIDAR-Lite v3; range noise = base + SFE x range)",
     )
     range_noise_scale: float = param(
-        0.05,
+        0.0,
         name="EKF2_RNG_SFE",
         minimum=0.0,
         maximum=0.2,
         unit="m/m",
-        description="rangefinder noise growth with range (PX4 default)",
+        description="rangefinder noise growth with range (LIDAR-Lite v3: none within 40 m)",
     )
     range_delay_ms: float = param(
         5.0,
@@ -186,15 +189,17 @@ class EkfParams:
         unit="SD",
         description="heading (vision yaw) innovation gate (PX4 default)",
     )
+    # height from the rangefinder only (as PX4's EKF2_HGT_REF = range, and as Ingenuity flew):
+    # the odometry's height drifts without bound, the range does not
     vision_control: float = param(
-        15.0,
+        13.0,
         name="EKF2_EV_CTRL",
         minimum=0.0,
         maximum=15.0,
         unit="bitmask",
         description=(
             "vision aiding: bit 0 horizontal pos, 1 vertical pos, 2 velocity, 3 yaw (PX4's"
-            " layout; PX4's default 0 has vision off, here it is the main aid)"
+            " layout; PX4's default 0 has vision off, here it is the main aid, height from range)"
         ),
         integer=True,
     )

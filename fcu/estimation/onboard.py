@@ -18,6 +18,7 @@ pad position does not).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 from fcu.estimation.ekf_params import EkfParams
 from fcu.estimation.estimator import Estimate, Estimator
@@ -41,6 +42,13 @@ REST_GYRO_RAD_S = 0.02
 REST_ACCEL_MPS2 = 0.25
 REST_NEAR_GROUND_M = 0.3
 RANGE_LOST_LOW_M = 1.0
+GROUND_RANGE_M = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class _GroundRange:
+    time_usec: int
+    distance_m: float
 
 
 class OnboardNavigation:
@@ -135,6 +143,10 @@ class OnboardNavigation:
             self._low_range = True  # went silent on the way down: under its minimum
         if d is not None:
             self._last_range_m = d
+        elif self._low_range:
+            # silent under its minimum near the ground: the vehicle is below it, so it reads
+            # the ground clearance at rest (PX4's EKF2_MIN_RNG; the body origin is at the skids)
+            sample = _GroundRange(sample.time_usec, GROUND_RANGE_M)
         if self.flying:
             self.estimator.push_range(sample)
 

@@ -27,6 +27,9 @@ HARD_LANDING_MPS = 1.0
 # which takes that hair back) is the skids unloading, not a flight, and its re-contact is not
 # a landing. A millimetre is far below any hop a controller could be blamed for.
 TOUCHDOWN_CLEARANCE_M = 1e-3
+# How fast the skids bring a tilted vehicle level on touchdown (rad/s per axis): the landing
+# gear's spring-back, a few tens of milliseconds for the few degrees of a landing in gusts.
+SKID_LEVEL_RAD_S = 2.0
 
 
 def derivatives(
@@ -210,7 +213,7 @@ class CoaxialPlant:
         u = (applied.u1_mps2, acc[0], acc[1], acc[2])
         x_next = rk4_step(x, u, wind_enu_mps, dt_s, self.params)
         if self.ground_alt_m is not None:
-            self._contact(x, x_next, self.ground_alt_m)
+            self._contact(x, x_next, self.ground_alt_m, dt_s)
         self.last_acc_enu_mps2 = (
             (x_next[3] - x[3]) / dt_s,
             (x_next[4] - x[4]) / dt_s,
@@ -220,7 +223,9 @@ class CoaxialPlant:
         self._time_s += dt_s
         return self.state
 
-    def _contact(self, x_prev: list[float], x: list[float], ground_alt_m: float) -> None:
+    def _contact(
+        self, x_prev: list[float], x: list[float], ground_alt_m: float, dt_s: float
+    ) -> None:
         """Put ``x`` (the state after a step from ``x_prev``, changed in place) to rest on the
         ground if the step ended below it, or on it while not climbing; count the touchdown."""
         z, vz = x[2], x[5]
@@ -242,5 +247,10 @@ class CoaxialPlant:
         self.on_ground = True
         x[2] = ground_alt_m
         x[3] = x[4] = x[5] = 0.0
-        x[6] = x[7] = 0.0  # level on the skids, yaw kept
-        x[9] = x[10] = x[11] = 0.0
+        # the skids level it, yaw kept: at most SKID_LEVEL_RAD_S per axis, and the rates are
+        # those of the levelling, so a gyro sees the rotation (the attitude never jumps)
+        step = SKID_LEVEL_RAD_S * dt_s
+        for i in (6, 7):
+            x[i] = x_prev[i] - max(-step, min(step, x_prev[i]))
+            x[i + 3] = (x[i] - x_prev[i]) / dt_s
+        x[11] = 0.0
