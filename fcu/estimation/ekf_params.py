@@ -162,6 +162,81 @@ class EkfParams:
             " time_usec is the image capture time here, so nothing is subtracted from it)"
         ),
     )
+    vision_noise_mode: float = param(
+        1.0,
+        name="EKF2_EV_NOISE_MD",
+        minimum=0.0,
+        maximum=1.0,
+        unit="",
+        description=(
+            "vision noise: 0 the message's variance floored by EKF2_EVP/EVV/EVA_NOISE, 1 the"
+            " parameters only (PX4's row, default 0 there; 1 here because the odometry's message"
+            " variance includes the drift grown since its first fix, which EKF2_EV_PRW and"
+            " EKF2_EV_YRW model as states: counting it as white noise too would count it twice)"
+        ),
+        integer=True,
+    )
+    vision_pos_walk: float = param(
+        0.01,
+        name="EKF2_EV_PRW",
+        minimum=0.0,
+        maximum=1.0,
+        unit="m/sqrt(s)",
+        description=(
+            "random walk density of the odometry frame's position offset per axis, the drift"
+            " state's process noise (no PX4 row; default SIM_VIO_PRW's, sim_bridge/sim_params.py:"
+            " the simulated MAVeN-like drift, navigation.md 1.3 and 6.2)"
+        ),
+    )
+    vision_yaw_walk: float = param(
+        0.0011,
+        name="EKF2_EV_YRW",
+        minimum=0.0,
+        maximum=0.1,
+        unit="rad/sqrt(s)",
+        description=(
+            "random walk density of the odometry frame's heading offset, the drift state's"
+            " process noise (no PX4 row; default SIM_VIO_YRW's, 0.5 deg/sqrt(min),"
+            " sim_bridge/sim_params.py and navigation.md 6.2)"
+        ),
+    )
+    vision_timeout_s: float = param(
+        0.5,
+        name="EKF2_EV_TOUT",
+        minimum=0.05,
+        maximum=10.0,
+        unit="s",
+        description=(
+            "no vision fused for this long: vision lost, and in the air dead reckoning (PX4's"
+            " EKF2_NOAID_TOUT is 5 s for GNSS at 5-10 Hz; 0.5 s is 15 frames of a 30 Hz VIO:"
+            " a few dropped frames do not trip it, and a dead-reckoned 0.05 m/s velocity error"
+            " has moved the position by only 2.5 cm when the failsafe hears of it)"
+        ),
+    )
+    vision_reject_s: float = param(
+        0.3,
+        name="EKF2_EV_REJ_T",
+        minimum=0.03,
+        maximum=10.0,
+        unit="s",
+        description=(
+            "vision fixes rejected (innovation gate, or older than the fusion horizon) one after"
+            " another for this long: vision rejected, the camera and the IMU out of sync (no"
+            " PX4 row; 9 frames at 30 Hz, so one outlier or a dropped frame does not trip it)"
+        ),
+    )
+    imu_timeout_s: float = param(
+        0.05,
+        name="EKF2_IMU_TOUT",
+        minimum=0.005,
+        maximum=1.0,
+        unit="s",
+        description=(
+            "no valid IMU sample for this long, or in the air the same sample repeated for this"
+            " long (a noisy MEMS part never repeats): IMU lost (no PX4 row; 20 samples at"
+            " 400 Hz, a quarter of the fusion horizon)"
+        ),
+    )
     vision_pos_gate_sd: float = param(
         5.0,
         name="EKF2_EVP_GATE",
@@ -195,6 +270,18 @@ class EkfParams:
         description=(
             "vision aiding: bit 0 horizontal pos, 1 vertical pos, 2 velocity, 3 yaw (PX4's"
             " layout; PX4's default 0 has vision off, here it is the main aid)"
+        ),
+        integer=True,
+    )
+    predict_us: float = param(
+        10000.0,
+        name="EKF2_PREDICT_US",
+        minimum=1000.0,
+        maximum=20000.0,
+        unit="us",
+        description=(
+            "covariance prediction period: IMU samples are summed into delta angles and"
+            " velocities over it (PX4 default, 100 Hz)"
         ),
         integer=True,
     )

@@ -1,16 +1,22 @@
 """The estimator: alignment, the delayed fusion horizon and the output predictor.
 
-Every IMU sample goes to the output predictor at once and into a buffer; the error-state
-filter runs EKF2_DELAY_MAX behind, on the buffered samples. Range and vision samples wait in
+Every IMU sample goes to the output predictor at once and is summed into delta angles and
+velocities over EKF2_PREDICT_US (PX4's down-sampling; the rotation within the 10 ms interval
+is taken to first order, dv += f dt + (da x f dt) / 2, a 1e-5 relative error at 1 rad/s); each
+sum goes into a buffer, and the error-state filter predicts on it once the fusion horizon,
+EKF2_DELAY_MAX behind the newest sample, has reached its end. Range and vision samples wait in
 per-sensor buffers, ordered by their fusion time (the capture time: ``time_usec`` when the
 sample is capture-stamped, else ``time_usec`` minus EKF2_RNG_DELAY / EKF2_EV_DELAY), and are
-fused in time order once the horizon has reached it (within one IMU step). A sample that
-arrives older than the horizon cannot be fused any more: it is counted late. Before the first
-range or vision sample the vehicle is on the pad: the filter fuses zero velocity and the pad
-position (EKF2_ZVEL_NOISE), so the biases settle before lift-off.
+fused in time order at the first filter step at or past it (within one EKF2_PREDICT_US, the
+models moving the position back along the velocity by the difference). A sample that
+arrives older than the horizon cannot be fused any more: it is counted late. Until the first
+range or vision sample, or until the specific force at the horizon leaves gravity by more
+than EKF2_ALIGN_ATOL (lift-off), the vehicle is on the pad: the filter fuses zero velocity and
+the pad position (EKF2_ZVEL_NOISE) at 50 Hz, so the biases settle before lift-off.
 
 Every input is checked: a non-finite value or stamp, a stamp that does not advance, never
-raises, it is counted (:class:`fcu.estimation.measurements.EstimatorCounts`).
+raises, it is counted (:class:`fcu.estimation.measurements.EstimatorCounts`). The health that
+ESTIMATOR_STATUS and the failsafes read is :meth:`Estimator.status` (:mod:`fcu.estimation.health`).
 """
 
 from __future__ import annotations
@@ -20,10 +26,17 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-from fcu.estimation.aiding import range_model, vector_model, yaw_model
+from fcu.estimation.aiding import (
+    range_model,
+    vector_model,
+    vision_pos_model,
+    vision_vel_model,
+    yaw_model,
+)
 from fcu.estimation.alignment import Alignment
 from fcu.estimation.ekf_params import EkfParams
 from fcu.estimation.error_state import POS, VEL, ErrorStateFilter
+from fcu.estimation.health import EstimatorStatus, HealthMonitor
 from fcu.estimation.measurements import (
     EstimatorCounts,
     ImuInput,
@@ -34,18 +47,12 @@ from fcu.estimation.measurements import (
     VisionInput,
 )
 from fcu.estimation.output_predictor import OutputPredictor
-from sim_bridge.common.frames import (
-    euler_zyx_from_quat,
-    frd_to_flu,
-    quat_from_euler_zyx,
-    rates_frd_to_flu,
-    rotate_about_z,
-)
+from sim_bridge.common.frames import euler_zyx_from_quat, quat_from_euler_zyx, rotate_about_z
 from sim_bridge.common.rigid_body import body_rates_flu_to_euler_rates
 from sim_bridge.common.state import Vec3, VehicleState
 
 MAX_IMU_DT_S = 0.1  # a larger gap is a lost IMU, not a step: the sample only restarts the clock
-ZERO_VEL_EVERY = 8  # pad fusion at 50 Hz of a 400 Hz IMU: enough to hold the biases
+PAD_FUSION_USEC = 20_000  # pad fusion at 50 Hz: enough to hold the biases
 INNOVATION_LOG = 1024  # recent innovations kept for the caller (bounded)
 ZERO_VEL_GATE_SD = 5.0
 EV_HPOS, EV_VPOS, EV_VEL, EV_YAW = 1, 2, 4, 8  # EKF2_EV_CTRL bits
@@ -88,16 +95,26 @@ class Estimator:
         self.vision_frame = vision_frame if vision_frame is not None else VisionFrame()
         self.counts = EstimatorCounts()
         self.innovations: deque[Innovation] = deque(maxlen=INNOVATION_LOG)
+        self.health = HealthMonitor(params)
         self._alignment = Alignment(gravity_mps2, params.align_time_s, params.align_accel_tol_mps2)
         self.ekf: ErrorStateFilter | None = None
         self.output: OutputPredictor | None = None
         self._last_imu_usec: int | None = None
+        self._last_accel: Vec3 | None = None  # the last valid raw sample (FRD)
+        self._last_gyro: Vec3 | None = None
+        self._pos_std: Vec3 = (0.0, 0.0, 0.0)  # of the filter, after its last step
+        self._vel_std: Vec3 = (0.0, 0.0, 0.0)
         self._last_gyro_flu: Vec3 = (0.0, 0.0, 0.0)
-        self._imu_buffer: deque[tuple[int, Vec3, Vec3, float]] = deque()
+        # the down-sampler's sums over the current EKF2_PREDICT_US interval (body FLU)
+        self._predict_usec = int(params.predict_us)
+        self._acc_dt_s = 0.0
+        self._acc_da = [0.0, 0.0, 0.0]
+        self._acc_dv = [0.0, 0.0, 0.0]
+        self._delta_buffer: deque[tuple[int, Vec3, Vec3, float]] = deque()
         self._waiting: dict[str, list[tuple[int, int, object]]] = {"range": [], "vision": []}
         self._seq = 0
         self._on_pad = True
-        self._steps = 0
+        self._next_pad_usec = 0
         self._ev_ctrl = int(params.vision_control)
 
     @property
@@ -115,7 +132,9 @@ class Estimator:
         c = self.counts.imu
         c.received += 1
         a, g, t = sample.accel_frd_mps2, sample.gyro_frd_rad_s, sample.time_usec
-        if not (_finite(*a, *g, float(t))):
+        # one test for all six: a sum is finite only if every term is (a finite sample so
+        # large that the sum overflows is garbage too)
+        if not (math.isfinite(a[0] + a[1] + a[2] + g[0] + g[1] + g[2]) and math.isfinite(t)):
             c.rejected_nonfinite += 1
             return False
         t = int(t)
@@ -124,43 +143,62 @@ class Estimator:
             c.rejected_invalid += 1
             return False
         self._last_imu_usec = t
+        health = self.health
+        health.last_imu_usec = t
+        if a != self._last_accel or g != self._last_gyro:
+            health.imu_same_since_usec = t
+            self._last_accel, self._last_gyro = a, g
         dt_s = 0.0 if last is None else (t - last) * 1e-6
         if dt_s <= 0.0 or dt_s > MAX_IMU_DT_S:
             c.not_used += 1  # restarts the clock
             return True
-        accel_flu, gyro_flu = frd_to_flu(a), rates_frd_to_flu(g)
-        self._last_gyro_flu = gyro_flu
+        # body FRD to FLU: y and z change sign
+        ax, ay, az = a[0], -a[1], -a[2]
+        wx, wy, wz = g[0], -g[1], -g[2]
+        self._last_gyro_flu = (wx, wy, wz)
         c.fused += 1
-        if self.ekf is None:
-            self._align(t, accel_flu, gyro_flu)
+        out = self.output
+        if out is None:
+            self._align(t, (ax, ay, az), (wx, wy, wz))
             return True
-        ekf, out = self.ekf, self.output
-        assert out is not None
-        out.step(
-            t,
-            accel_flu,
-            gyro_flu,
-            dt_s,
-            ekf.gyro_bias_flu_rad_s,
-            ekf.accel_bias_flu_mps2,
-            self.gravity_mps2,
-        )
-        self._imu_buffer.append((t, accel_flu, gyro_flu, dt_s))
-        horizon = t - self.params.delay_max_usec
-        while self._imu_buffer and self._imu_buffer[0][0] <= horizon:
-            tk, ak, gk, dtk = self._imu_buffer.popleft()
-            ekf.predict(ak, gk, dtk, tk)
-            self._fuse_due(tk)
-            out.correct(
-                tk,
-                ekf.q_enu_flu,
-                ekf.vel_enu_mps,
-                ekf.pos_enu_m,
-                dtk,
-                self.params.tau_vel_s,
-                self.params.tau_pos_s,
-            )
+        out.step(t, ax, ay, az, wx, wy, wz, dt_s, self.gravity_mps2)
+        # down-sampling: dv += f dt + (da x f dt) / 2 with da the angle summed so far
+        da, dv = self._acc_da, self._acc_dv
+        fx, fy, fz = ax * dt_s, ay * dt_s, az * dt_s
+        dv[0] += fx + 0.5 * (da[1] * fz - da[2] * fy)
+        dv[1] += fy + 0.5 * (da[2] * fx - da[0] * fz)
+        dv[2] += fz + 0.5 * (da[0] * fy - da[1] * fx)
+        da[0] += wx * dt_s
+        da[1] += wy * dt_s
+        da[2] += wz * dt_s
+        self._acc_dt_s += dt_s
+        # the interval ends at the first sample within half a sample of EKF2_PREDICT_US
+        if self._acc_dt_s * 1e6 + 0.5 * dt_s * 1e6 >= self._predict_usec:
+            self._delta_buffer.append((t, tuple(da), tuple(dv), self._acc_dt_s))  # type: ignore[arg-type]
+            self._acc_da, self._acc_dv, self._acc_dt_s = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 0.0
+            self._run_horizon(t - self.params.delay_max_usec)
         return True
+
+    def _run_horizon(self, horizon: int) -> None:
+        ekf, out, buf, p = self.ekf, self.output, self._delta_buffer, self.params
+        assert ekf is not None and out is not None
+        if not buf or buf[0][0] > horizon:
+            return
+        while buf and buf[0][0] <= horizon:
+            tk, dak, dvk, dtk = buf.popleft()
+            ekf.predict(dak, dvk, dtk, tk)
+            if self._on_pad and dtk > 0.0:
+                # lifting off: the specific force leaves gravity (the alignment's stillness
+                # test, on the 10 ms mean), so zero velocity is no longer true
+                f = math.sqrt(dvk[0] ** 2 + dvk[1] ** 2 + dvk[2] ** 2) / dtk
+                if abs(f - self.gravity_mps2) > p.align_accel_tol_mps2:
+                    self._on_pad = False
+            self._fuse_due(tk)
+            out.gyro_bias, out.accel_bias = ekf.gyro_bias_flu_rad_s, ekf.accel_bias_flu_mps2
+            out.correct(
+                tk, ekf.q_enu_flu, ekf.vel_enu_mps, ekf.pos_enu_m, dtk, p.tau_vel_s, p.tau_pos_s
+            )
+        self._pos_std, self._vel_std = ekf.std(POS), ekf.std(VEL)
 
     def push_range(self, sample: RangeInput, *, capture_stamped: bool = True) -> bool:
         """One rangefinder sample; False when it is not kept for fusion (counted)."""
@@ -205,6 +243,8 @@ class Estimator:
         t_fuse = int(t) - (0 if capture_stamped else round(delay_ms * 1000.0))
         if t_fuse < self.ekf.time_usec:
             c.rejected_late += 1
+            if sensor == "vision":
+                self.health.vision_result(t_fuse, fused=False)
             return False
         self._on_pad = False
         queue = self._waiting[sensor]
@@ -213,6 +253,8 @@ class Estimator:
             c.dropped_overflow += 1
         self._seq += 1
         bisect.insort(queue, (t_fuse, self._seq, sample), key=lambda e: (e[0], e[1]))
+        if sensor == "vision":
+            self.health.vision_queued(t_fuse)
         return True
 
     # ---- alignment ----
@@ -234,12 +276,15 @@ class Estimator:
         self.output = OutputPredictor(
             t, q, (0.0, 0.0, 0.0), self.initial_pos_enu_m, max(64, 4 * max_len)
         )
+        self.output.gyro_bias = lev.gyro_bias_flu_rad_s
+        self._pos_std, self._vel_std = self.ekf.std(POS), self.ekf.std(VEL)
+        self._next_pad_usec = t
 
     # ---- fusion on the horizon ----
 
     def _fuse_due(self, t_horizon: int) -> None:
-        self._steps += 1
-        if self._on_pad and self._steps % ZERO_VEL_EVERY == 0:
+        if self._on_pad and t_horizon >= self._next_pad_usec:
+            self._next_pad_usec = t_horizon + PAD_FUSION_USEC
             self._fuse_pad(t_horizon)
         waiting = self._waiting
         for _ in range(2 * int(self.params.buffer_len)):  # bounded: each pass removes one
@@ -251,18 +296,29 @@ class Estimator:
             if head is None:
                 return
             t_fuse, _, sample = waiting[head].pop(0)
+            lag_s = (t_horizon - t_fuse) * 1e-6
             if head == "range":
-                self._fuse_range(t_fuse, sample)  # type: ignore[arg-type]
+                self._fuse_range(t_fuse, sample, lag_s)  # type: ignore[arg-type]
             else:
-                self._fuse_vision(t_fuse, sample)  # type: ignore[arg-type]
+                self._fuse_vision(t_fuse, sample, lag_s)  # type: ignore[arg-type]
 
-    def _apply(self, t: int, name: str, model, gate_sd: float, counts: SensorCounts | None) -> bool:
+    def _apply(
+        self,
+        t: int,
+        name: str,
+        model,
+        gate_sd: float,
+        counts: SensorCounts | None,
+        axes: tuple[int, ...] = (0, 1, 2),
+    ) -> bool:
         ekf = self.ekf
         assert ekf is not None
         rows, innov, var = model
         s, ratios = ekf.test_ratios(rows, innov, var, gate_sd)
-        for axis, (y, si, r) in enumerate(zip(innov, s, ratios, strict=True)):
+        latest = self.health.ratios.setdefault(name, {})
+        for axis, y, si, r in zip(axes, innov, s, ratios):
             self.innovations.append(Innovation(t, name, axis, y, si, r))
+            latest[axis] = r
         if max(ratios) > 1.0:
             if counts is not None:
                 counts.rejected_gate += 1
@@ -289,63 +345,74 @@ class Estimator:
             None,
         )
 
-    def _fuse_range(self, t: int, sample: RangeInput) -> None:
+    def _fuse_range(self, t: int, sample: RangeInput, lag_s: float) -> None:
         p, c = self.params, self.counts.range
         assert self.ekf is not None and sample.distance_m is not None
         model = range_model(
-            self.ekf, sample.distance_m, self.ground_alt_m, p.range_noise_m, p.range_noise_scale
+            self.ekf,
+            sample.distance_m,
+            self.ground_alt_m,
+            p.range_noise_m,
+            p.range_noise_scale,
+            lag_s,
         )
         if model is None:
             c.rejected_invalid += 1
             return
-        if self._apply(t, "range", model, p.range_gate_sd, c):
+        if self._apply(t, "range", model, p.range_gate_sd, c, (0,)):
             c.fused += 1
+            self.health.range_fused_usec = t
 
-    def _fuse_vision(self, t: int, sample: VisionInput) -> None:
-        p, c, ekf = self.params, self.counts.vision, self.ekf
+    def _fuse_vision(self, t: int, sample: VisionInput, lag_s: float) -> None:
+        p, c, ekf, health = self.params, self.counts.vision, self.ekf, self.health
         assert ekf is not None
         heading = self.vision_frame.heading_enu_rad
+        from_message = int(p.vision_noise_mode) == 0
         ok = True
         axes = tuple(
             i for i, bit in ((0, EV_HPOS), (1, EV_HPOS), (2, EV_VPOS)) if self._ev_ctrl & bit
         )
         if axes:
-            var = max(sample.pos_variance_m2, p.vision_pos_noise_m**2)
+            var = p.vision_pos_noise_m**2
+            if from_message:
+                var = max(sample.pos_variance_m2, var)
             pos = rotate_about_z(sample.pos_enu_m, heading)
-            ok &= self._apply(
-                t,
-                "vision_pos",
-                vector_model(POS, pos, ekf.pos_enu_m, var, axes),
-                p.vision_pos_gate_sd,
-                c,
-            )
+            model = vision_pos_model(ekf, pos, var, axes, lag_s)
+            if self._apply(t, "vision_pos", model, p.vision_pos_gate_sd, c, axes):
+                health.pos_fused_usec = t
+            else:
+                ok = False
         if self._ev_ctrl & EV_VEL:
-            var = max(sample.vel_variance_m2ps2, p.vision_vel_noise_mps**2)
+            var = p.vision_vel_noise_mps**2
+            if from_message:
+                var = max(sample.vel_variance_m2ps2, var)
             vel = rotate_about_z(sample.vel_enu_mps, heading)
-            ok &= self._apply(
-                t,
-                "vision_vel",
-                vector_model(VEL, vel, ekf.vel_enu_mps, var, (0, 1, 2)),
-                p.vision_vel_gate_sd,
-                c,
-            )
+            model = vision_vel_model(ekf, vel, var)
+            if self._apply(t, "vision_vel", model, p.vision_vel_gate_sd, c):
+                health.vel_fused_usec = t
+            else:
+                ok = False
         if self._ev_ctrl & EV_YAW:
-            var = max(sample.yaw_variance_rad2, p.vision_yaw_noise_rad**2)
+            var = p.vision_yaw_noise_rad**2
+            if from_message:
+                var = max(sample.yaw_variance_rad2, var)
             model = yaw_model(ekf, sample.euler_rad[2] + heading, var)
             if model is not None:
-                ok &= self._apply(t, "vision_yaw", model, p.heading_gate_sd, c)
+                ok &= self._apply(t, "vision_yaw", model, p.heading_gate_sd, c, (0,))
         if ok:
             c.fused += 1
+            health.vision_fused_usec = t
+        health.vision_result(t, fused=ok)
 
     # ---- output ----
 
     def estimate(self) -> Estimate | None:
         """The current state (None before alignment)."""
-        if self.ekf is None or self.output is None:
+        ekf, out = self.ekf, self.output
+        if ekf is None or out is None:
             return None
-        out = self.output
         euler = euler_zyx_from_quat(out.q_enu_flu)
-        bg = self.ekf.gyro_bias_flu_rad_s
+        bg = ekf.gyro_bias_flu_rad_s
         w = self._last_gyro_flu
         omega = (w[0] - bg[0], w[1] - bg[1], w[2] - bg[2])
         state = VehicleState(
@@ -355,4 +422,24 @@ class Estimator:
             euler,
             body_rates_flu_to_euler_rates(euler, omega),
         )
-        return Estimate(out.time_usec, state, self.ekf.std(POS), self.ekf.std(VEL), True, "")
+        return Estimate(out.time_usec, state, self._pos_std, self._vel_std, True, "")
+
+    def status(self, now_usec: int) -> EstimatorStatus:
+        """Health at ``now_usec`` (the IMU's clock): ESTIMATOR_STATUS's flags, ratios and
+        accuracies, and the failsafe's booleans (:mod:`fcu.estimation.health`)."""
+        ekf = self.ekf
+        if ekf is None:
+            var, horizon, height = (0.0, 0.0, 0.0), 0, 0.0
+        else:
+            d = ekf.P.diagonal()
+            var = (float(d[POS]), float(d[POS + 1]), float(d[POS + 2]))
+            horizon = ekf.time_usec
+            height = ekf.pos_enu_m[2] - self.initial_pos_enu_m[2]
+        return self.health.status(
+            now_usec,
+            aligned=ekf is not None,
+            on_pad=self._on_pad,
+            horizon_usec=horizon,
+            height_above_pad_m=height,
+            pos_var_enu_m2=var,
+        )

@@ -44,11 +44,12 @@ class Flight:
     vio_latency_s: float
 
 
-@functools.lru_cache(maxsize=4)
-def record_flight(seed: int = 7, flight_s: float = 30.0) -> Flight:
-    """Every step's observation: PAD_S on the pad, then the waypoint flight."""
+@functools.lru_cache(maxsize=8)
+def record_flight(seed: int = 7, flight_s: float = 30.0, *, imu_bias: bool = True) -> Flight:
+    """Every step's observation: PAD_S on the pad, then the waypoint flight; with ``imu_bias``
+    False the simulator's own IMU defaults (no bias model) instead of SENSOR_PARAMS."""
     vehicle = VehicleParams()
-    sim = with_params(SimParams(), SENSOR_PARAMS)
+    sim = with_params(SimParams(), SENSOR_PARAMS) if imu_bias else SimParams()
     core = SimCore(vehicle, sim, GustProfile(), RATE_HZ, np.random.default_rng(seed))
     dt = 1.0 / RATE_HZ
     controller = make_controller("feso", vehicle, dt)

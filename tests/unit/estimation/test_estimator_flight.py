@@ -1,15 +1,19 @@
 """The estimator on a synthetic flight of the project's plant and sensor models (seeded).
 
 Given 2 s on the pad and a 30 s waypoint flight at up to 1.5 m/s and 4 m, with IMU white noise
-(SIM_ACC_RND, SIM_GYR_RND defaults), IMU turn-on biases and walks, the rangefinder (5 ms) and
-the visual odometry (30 Hz, 50 ms capture latency, position and heading drift), the estimator
-is fed exactly what the FCU would receive, when it would receive it.
+(SIM_ACC_RND, SIM_GYR_RND defaults), IMU turn-on biases and walks (or the simulator's own
+IMU defaults, no bias), the rangefinder (5 ms) and the visual odometry (30 Hz, 50 ms capture
+latency, position and heading drift), the estimator is fed exactly what the FCU would
+receive, when it would receive it.
 
-Measured on seed 7: position error rms 3.3 / 2.6 / 5.5 cm (E / N / U), max 5.5 / 4.7 / 8.4 cm;
-100 % of the range and vision test ratios below 1; but only 56 / 80 / 22 % of the per-axis
-errors within 2 sigma of the reported std: the error is mostly the odometry's drift, which
-the filter takes for white noise (no drift state yet), so its std is too small. Not asserted
-until the filter models the drift."""
+The filter carries the odometry's drift as states (frame position and heading offset, random
+walks EKF2_EV_PRW / EKF2_EV_YRW equal to SIM_VIO_PRW / SIM_VIO_YRW), so the reported accuracy
+grows as the drift does. Measured on seeds 7, 11 (IMU biases) and 7 (no bias): 100 % of
+the range and vision test ratios below 1; 100 % of the per-axis errors within 1.96 sigma
+(87-100 % within 1 sigma horizontally, the drift's one realisation; 83-100 % vertically,
+where EKF2_RNG_NOISE's PX4 default 0.1 m is four times the simulated LIDAR's 2.5 cm);
+position error at most 5.5 / 7.5 / 2.9 cm (E / N / U).
+"""
 
 from __future__ import annotations
 
@@ -17,6 +21,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 from synthetic_flight import PAD_S, RATE_HZ, record_flight
 
 from fcu.estimation.ekf_params import EkfParams
@@ -24,10 +29,20 @@ from fcu.estimation.estimator import Estimator
 from sim_bridge.plant.vehicle import VehicleParams
 
 GRAVITY = VehicleParams().gravity_mps2
-# the VIO's drift, unobservable to the filter, bounds the error: SIM_VIO_PRW 0.01 m/sqrt(s)
-# over 32 s is 0.057 m 1-sigma per axis, SIM_VIO_YRW 0.0011 rad/sqrt(s) turns 8 m from home
-# by 0.05 m; 3 sigma of the first plus the second, plus 0.05 m of white noise and lag
-POS_ERROR_BOUND_M = 3 * 0.01 * math.sqrt(32.0) + 0.0011 * math.sqrt(32.0) * 8.0 + 0.05
+FLIGHT_SEEDS = ((7, True), (11, True), (7, False))  # (seed, IMU bias model on)
+COVERAGE_MIN = 0.95  # per axis, |error| <= 1.96 sigma: a Gaussian's 95 %
+# What the odometry's drift model lets the error be. Horizontally the filter cannot tell the
+# vehicle's position from the odometry frame's offset (no absolute position): its error is
+# the drift itself, the position walk b (SIM_VIO_PRW 0.01 m/sqrt(s), 1-sigma 0.01 sqrt(T) per
+# axis after T = 32 s) plus the heading walk (SIM_VIO_YRW 0.0011 rad/sqrt(s)) turning the
+# frame about home, r |dpsi| at r = 7.8 m from home (waypoint (6, 5)): 1-sigma
+# sqrt(PRW^2 T + YRW^2 T r^2) = 0.075 m per axis. Three of those, plus 0.05 m for the white
+# noise and the output predictor's lag. Vertically the rangefinder observes the height, so
+# the same bound is loose there.
+DRIFT_T_S, DRIFT_R_M = 32.0, 7.8
+POS_ERROR_BOUND_M = (
+    3.0 * math.sqrt(0.01**2 * DRIFT_T_S + 0.0011**2 * DRIFT_T_S * DRIFT_R_M**2) + 0.05
+)
 
 
 def run(flight, params=None, *, capture_stamped=True, corrupt=None):
@@ -88,14 +103,35 @@ def test_aligns_on_the_pad_and_levels_to_the_truth():
     assert abs(e.state.euler_rad[2]) < 1e-6
 
 
-def test_flight_error_is_within_the_drift_bound_and_innovations_pass_their_gates():
-    est, errors, _stds, _ = run(record_flight())
-    assert np.all(np.abs(errors) < POS_ERROR_BOUND_M), np.abs(errors).max(axis=0)
+@pytest.mark.parametrize(("seed", "imu_bias"), FLIGHT_SEEDS)
+def test_flight_error_is_within_the_drift_bound_and_innovations_pass_their_gates(seed, imu_bias):
+    est, errors, _stds, _ = run(record_flight(seed, imu_bias=imu_bias))
+    worst = np.abs(errors).max(axis=0)
+    assert np.all(worst < POS_ERROR_BOUND_M), (
+        f"max |error| E/N/U {worst.round(3)} m, drift bound {POS_ERROR_BOUND_M:.3f} m"
+    )
     ratios = flight_ratios(est)
     # EKF2's spec guidance: ratios normally below 1; the issue asks 99 % of them
-    assert (ratios < 1.0).mean() >= 0.99
+    share = float((ratios < 1.0).mean())
+    assert share >= 0.99, f"{share:.2%} of {ratios.size} test ratios below 1, want 99 %"
     assert est.counts.vision.fused > 700 and est.counts.range.fused > 1000
     assert est.counts.vision.rejected_gate == 0
+
+
+@pytest.mark.parametrize(("seed", "imu_bias"), FLIGHT_SEEDS)
+def test_the_reported_accuracy_covers_the_true_error_95_percent_of_the_time(seed, imu_bias):
+    # given the flight, when the estimate is compared with the truth at every step in the
+    # air, then per axis |error| <= 1.96 x the reported 1-sigma in at least 95 % of the steps
+    _, errors, stds, _ = run(record_flight(seed, imu_bias=imu_bias))
+    covered = (np.abs(errors) <= 1.96 * stds).mean(axis=0)
+    within_1sd = (np.abs(errors) <= stds).mean(axis=0)
+    assert np.all(covered >= COVERAGE_MIN), (
+        f"E/N/U within 1.96 sigma {covered.round(3)}, want >= {COVERAGE_MIN};"
+        f" within 1 sigma {within_1sd.round(3)}"
+    )
+    # and the accuracy is useful: the reported sigma stays within the drift model's own
+    horizontal_sd_end = stds[-1][:2]
+    assert np.all(horizontal_sd_end < POS_ERROR_BOUND_M / 3.0), horizontal_sd_end
 
 
 def test_the_latency_aware_filter_beats_the_one_that_stamps_on_arrival():

@@ -101,7 +101,8 @@ def test_a_fix_is_fused_when_the_horizon_reaches_its_capture_time():
     while est.counts.vision.fused == 0 and k < 800:  # bounded: 0.5 s of IMU
         est.push_imu(still(k))
         k += 1
-    # fused once the horizon (EKF2_DELAY_MAX = 200 ms behind) passes the capture time
+    # fused at the first filter step (every EKF2_PREDICT_US = 10 ms) once the horizon
+    # (EKF2_DELAY_MAX = 200 ms behind) has passed the capture time
     assert est.counts.vision.fused == 1
     assert (k - 1) * DT_USEC - 200_000 >= t_capture
-    assert (k - 2) * DT_USEC - 200_000 < t_capture
+    assert (k - 1) * DT_USEC - 200_000 - 10_000 < t_capture
