@@ -98,6 +98,10 @@ _F_INDEX = _block_indices()
 _SMALL_DIAG = np.arange(3)
 
 
+def _clamp(x: float, limit: float) -> float:
+    return limit if x > limit else -limit if x < -limit else x
+
+
 def _inverse(S: np.ndarray) -> np.ndarray | None:
     """S^-1 of a 1x1, 2x2 or 3x3 innovation covariance in floats (numpy's inv costs more than
     the arithmetic at this size), numpy's beyond; None when S is not positive definite."""
@@ -275,11 +279,15 @@ class ErrorStateFilter:
         self.pos_enu_m = (p[0] + dx[6], p[1] + dx[7], p[2] + dx[8])
         lim_g, lim_a = self.params.gyro_bias_limit_rad_s, self.params.accel_bias_limit_mps2
         bg, ba = self.gyro_bias_flu_rad_s, self.accel_bias_flu_mps2
-        self.gyro_bias_flu_rad_s = tuple(  # type: ignore[assignment]
-            min(lim_g, max(-lim_g, bg[i] + dx[9 + i])) for i in range(3)
+        self.gyro_bias_flu_rad_s = (
+            _clamp(bg[0] + dx[9], lim_g),
+            _clamp(bg[1] + dx[10], lim_g),
+            _clamp(bg[2] + dx[11], lim_g),
         )
-        self.accel_bias_flu_mps2 = tuple(  # type: ignore[assignment]
-            min(lim_a, max(-lim_a, ba[i] + dx[12 + i])) for i in range(3)
+        self.accel_bias_flu_mps2 = (
+            _clamp(ba[0] + dx[12], lim_a),
+            _clamp(ba[1] + dx[13], lim_a),
+            _clamp(ba[2] + dx[14], lim_a),
         )
         b = self.ev_pos_offset_m
         self.ev_pos_offset_m = (b[0] + dx[15], b[1] + dx[16], b[2] + dx[17])

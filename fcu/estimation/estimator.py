@@ -47,7 +47,7 @@ from fcu.estimation.measurements import (
     VisionInput,
 )
 from fcu.estimation.output_predictor import OutputPredictor
-from sim_bridge.common.frames import euler_zyx_from_quat, quat_from_euler_zyx, rotate_about_z
+from sim_bridge.common.frames import quat_from_euler_zyx, rotate_about_z
 from sim_bridge.common.rigid_body import body_rates_flu_to_euler_rates
 from sim_bridge.common.state import Vec3, VehicleState
 
@@ -411,16 +411,25 @@ class Estimator:
         ekf, out = self.ekf, self.output
         if ekf is None or out is None:
             return None
-        euler = euler_zyx_from_quat(out.q_enu_flu)
+        # ZYX Euler angles of the output's unit quaternion, and the Euler rates of the
+        # bias-corrected gyro (sim_bridge.common.frames / rigid_body, written out: 400 Hz)
+        qw, qx, qy, qz = out.q_enu_flu
+        r32, r33 = 2.0 * (qy * qz + qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
+        roll = math.atan2(r32, r33)
+        pitch = math.atan2(-2.0 * (qx * qz - qw * qy), math.hypot(r32, r33))
+        yaw = math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
         bg = ekf.gyro_bias_flu_rad_s
         w = self._last_gyro_flu
-        omega = (w[0] - bg[0], w[1] - bg[1], w[2] - bg[2])
+        wx, wy, wz = w[0] - bg[0], w[1] - bg[1], w[2] - bg[2]
+        sr, cr = math.sin(roll), math.cos(roll)
+        cp = math.cos(pitch)
+        if abs(cp) < 1e-9:  # gimbal lock: leave it to the general formula
+            rates = body_rates_flu_to_euler_rates((roll, pitch, yaw), (wx, wy, wz))
+        else:
+            tp = math.sin(pitch) / cp
+            rates = (wx + sr * tp * wy + cr * tp * wz, cr * wy - sr * wz, (sr * wy + cr * wz) / cp)
         state = VehicleState(
-            out.time_usec * 1e-6,
-            out.pos_enu_m,
-            out.vel_enu_mps,
-            euler,
-            body_rates_flu_to_euler_rates(euler, omega),
+            out.time_usec * 1e-6, out.pos_enu_m, out.vel_enu_mps, (roll, pitch, yaw), rates
         )
         return Estimate(out.time_usec, state, self._pos_std, self._vel_std, True, "")
 

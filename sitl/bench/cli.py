@@ -10,7 +10,9 @@ lockstep figure is given as a ratio to the floor measured minutes before it):
   mission flown from the ground station for 60 s of flight, with the MCAP log off and on;
 - the in-process runner (``mars-sitl simulate``) on the same mission's trajectory for 60 s;
 - per-component costs in microseconds per step, from the sections both SITL processes time
-  (sim_bridge/common/step_costs.py) and, for the gusts alone, from the in-process runner's loop.
+  (sim_bridge/common/step_costs.py) and, for the gusts alone, from the in-process runner's loop;
+- the navigation estimator's cost per step over a recorded 30 s flight, next to the FESO
+  controller's update on the same flight (sitl/bench/estimator_cost.py).
 
 Every wait is bounded; a run that does not finish is an error naming what did not come.
 """
@@ -37,6 +39,7 @@ from sim_bridge.common.step_costs import TURN_AROUND, parse_line
 from sim_bridge.environment.gust_profile import resolve_gust_profile
 from sim_bridge.environment.gusts import GustModel
 from sim_bridge.wire.ports import free_udp_ports
+from sitl.bench import estimator_cost
 from sitl.bench.floor import RATE_HZ, FloorFigure, ping_pong
 from sitl.launch_plan import add_run_arguments, launch_plan
 from sitl.launcher import LaunchError, sitl_children
@@ -245,6 +248,12 @@ def run_bench(args: argparse.Namespace) -> int:
             f"  {fast.real_time_factor:6.2f}x real time  ({fast.loop_us:.1f} us per step,"
             f" controller {fast.controller_us:.1f} us)"
         )
+        nav = estimator_cost.measure()
+        say(
+            f"navigation estimator        {nav.estimator_us:8.1f} us per step"
+            f"  ({nav.ratio:.2f}x the FESO update's {nav.controller_us:.1f} us, recorded"
+            f" {nav.steps / RATE_HZ:g} s flight)"
+        )
         parts = components(best["log on"], fast.gusts_us)
         say("per step, lockstep with the log on (us):")
         for name, us in parts.items():
@@ -271,6 +280,7 @@ def run_bench(args: argparse.Namespace) -> int:
             },
             "in_process": {**asdict(fast), "steps_per_s": fast.real_time_factor * RATE_HZ},
             "components_us_per_step": parts,
+            "estimator_us_per_step": {**asdict(nav), "ratio_to_controller": nav.ratio},
             "targets": {text: ok for text, ok in checks},
         }
         args.json.write_text(json.dumps(figures, indent=2) + "\n")
