@@ -111,7 +111,8 @@ class Estimator:
         self._acc_da = [0.0, 0.0, 0.0]
         self._acc_dv = [0.0, 0.0, 0.0]
         self._delta_buffer: deque[tuple[int, Vec3, Vec3, float]] = deque()
-        self._waiting: dict[str, list[tuple[int, int, object]]] = {"range": [], "vision": []}
+        # per sensor: (fusion time, arrival order, arrival time on the IMU clock, sample)
+        self._waiting: dict[str, list[tuple[int, int, int, object]]] = {"range": [], "vision": []}
         self._seq = 0
         self._on_pad = True
         self._next_pad_usec = 0
@@ -241,10 +242,11 @@ class Estimator:
             c.not_used += 1
             return False
         t_fuse = int(t) - (0 if capture_stamped else round(delay_ms * 1000.0))
+        arrival = self._last_imu_usec or 0
         if t_fuse < self.ekf.time_usec:
             c.rejected_late += 1
             if sensor == "vision":
-                self.health.vision_result(t_fuse, fused=False)
+                self.health.vision_result(arrival, fused=False)
             return False
         self._on_pad = False
         queue = self._waiting[sensor]
@@ -252,7 +254,7 @@ class Estimator:
             queue.pop(0)
             c.dropped_overflow += 1
         self._seq += 1
-        bisect.insort(queue, (t_fuse, self._seq, sample), key=lambda e: (e[0], e[1]))
+        bisect.insort(queue, (t_fuse, self._seq, arrival, sample), key=lambda e: (e[0], e[1]))
         if sensor == "vision":
             self.health.vision_queued(t_fuse)
         return True
@@ -295,12 +297,12 @@ class Estimator:
                     head = sensor
             if head is None:
                 return
-            t_fuse, _, sample = waiting[head].pop(0)
+            t_fuse, _, arrival, sample = waiting[head].pop(0)
             lag_s = (t_horizon - t_fuse) * 1e-6
             if head == "range":
                 self._fuse_range(t_fuse, sample, lag_s)  # type: ignore[arg-type]
             else:
-                self._fuse_vision(t_fuse, sample, lag_s)  # type: ignore[arg-type]
+                self._fuse_vision(t_fuse, arrival, sample, lag_s)  # type: ignore[arg-type]
 
     def _apply(
         self,
@@ -363,7 +365,7 @@ class Estimator:
             c.fused += 1
             self.health.range_fused_usec = t
 
-    def _fuse_vision(self, t: int, sample: VisionInput, lag_s: float) -> None:
+    def _fuse_vision(self, t: int, arrival: int, sample: VisionInput, lag_s: float) -> None:
         p, c, ekf, health = self.params, self.counts.vision, self.ekf, self.health
         assert ekf is not None
         heading = self.vision_frame.heading_enu_rad
@@ -402,7 +404,7 @@ class Estimator:
         if ok:
             c.fused += 1
             health.vision_fused_usec = t
-        health.vision_result(t, fused=ok)
+        health.vision_result(arrival, fused=ok)
 
     # ---- output ----
 

@@ -12,8 +12,9 @@ the last times and the latest test ratios; :meth:`HealthMonitor.status` turns th
   horizon, was captured more than EKF2_EV_TOUT before ``now_usec``; False before the first fix
   (on the pad and below the camera's minimum height there is none to lose).
 - ``vision_rejected``: fixes rejected one after another (innovation gate, or older than the
-  fusion horizon when they arrived: the stamps of a camera out of sync with the IMU) over at
-  least EKF2_EV_REJ_T of capture time, until one is fused again.
+  fusion horizon when they arrived: the stamps of a camera out of sync with the IMU), their
+  arrivals spanning at least EKF2_EV_REJ_T, until a fix that arrived after the first of them
+  is fused.
 - ``dead_reckoning``: in the air (the filter more than ``IN_AIR_HEIGHT_M`` above the pad)
   without vision aiding (none fused or waiting within EKF2_EV_TOUT): position from the IMU
   and the rangefinder only.
@@ -94,7 +95,7 @@ class HealthMonitor:
         self.pos_fused_usec: int | None = None
         self.vel_fused_usec: int | None = None
         self.range_fused_usec: int | None = None
-        self.reject_first_usec: int | None = None  # capture times of the rejected run
+        self.reject_first_usec: int | None = None  # arrival times of the rejected run
         self.reject_last_usec: int | None = None
         self.ratios: dict[str, dict[int, float]] = {}  # latest per sensor, by axis
 
@@ -102,13 +103,18 @@ class HealthMonitor:
         if self.vision_good_usec is None or capture_usec > self.vision_good_usec:
             self.vision_good_usec = capture_usec
 
-    def vision_result(self, capture_usec: int, fused: bool) -> None:
+    def vision_result(self, arrival_usec: int, fused: bool) -> None:
+        """A fix judged: rejected (late on arrival, or by the gate at the horizon) or fused.
+        Runs are timed by arrival, so a good fix still waiting for the horizon when the bad
+        ones start arriving does not end their run: only one that arrived after does."""
+        first = self.reject_first_usec
         if fused:
-            self.reject_first_usec = self.reject_last_usec = None
+            if first is None or arrival_usec > first:
+                self.reject_first_usec = self.reject_last_usec = None
             return
-        if self.reject_first_usec is None:
-            self.reject_first_usec = capture_usec
-        self.reject_last_usec = capture_usec
+        if first is None:
+            self.reject_first_usec = arrival_usec
+        self.reject_last_usec = max(arrival_usec, self.reject_last_usec or arrival_usec)
 
     def status(
         self,
