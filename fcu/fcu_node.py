@@ -29,10 +29,12 @@ from fcu.commander import ArmCheck, Commander
 from fcu.control.flat_gains import FlatGains
 from fcu.control.loop import IDLE, ControlLoop, LoopOutput
 from fcu.estimation.ekf_params import EkfParams
+from fcu.estimation.health import EstimatorStatus
 from fcu.estimation.onboard import NAV_SOURCES, OnboardNavigation
-from fcu.fcu_params import FcuParams, controller_name
+from fcu.fcu_params import NAV_ACTION_LAND, FcuParams, controller_name
 from fcu.health.failure_injection import FailureInjector, failure_rng
-from fcu.mission.failsafe import LinkWatch
+from fcu.mission.failsafe import LinkWatch, NavWatch
+from fcu.mission.flight_modes import FlightMode
 from fcu.mission.nav_params import NavParams
 from fcu.mission.navigator import (
     CurrentChanged,
@@ -79,6 +81,13 @@ _POLL_S = 0.005  # longest select(): telemetry (50 Hz streams) is then at most 5
 # Telemetry, mission-protocol timeouts and failsafes run at most this often (wall time), as
 # PX4's MAVLink module does; at --speed max the loop itself turns several times as fast.
 HOUSEKEEPING_PERIOD_S = 0.001
+# The estimator's faults are checked at 10 Hz of simulated time: within a tenth of a second
+# of the estimator's own timeouts (0.05 s IMU, 0.3-0.5 s vision), on the same steps every run.
+NAV_CHECK_PERIOD_USEC = 100_000
+# Height above which a missing odometry is a fault: MAVeN's 1 m floor (navigation.md §1, the
+# simulator's SIM_VIO_MINAGL) and half a metre for the estimate's height error and the
+# descent's last fixes arriving late.
+VISION_FLOOR_M = 1.5
 # Messages of the lockstep exchange: never forwarded to a GCS (ARCHITECTURE.md routing).
 _HIL_MESSAGES = frozenset(
     {
@@ -130,6 +139,10 @@ class FcuNode:
         # the odometry's frame are the simulator's conventions (home is the ENU origin on the
         # landing site, the vehicle faces east on the pad, the odometry starts aligned with it)
         self.onboard: OnboardNavigation | None = None
+        self._estimator_status: EstimatorStatus | None = None
+        self.nav_watch = NavWatch()
+        self._nav_ready = False  # the estimator's pre-arm state last reported
+        self._next_nav_check_usec = 0
         if nav_source == "ekf":
             self.onboard = OnboardNavigation(
                 self.params.table(EkfParams), VehicleParams().gravity_mps2
@@ -282,7 +295,19 @@ class FcuNode:
             system_status=system_state(self.commander.armed, self.sim_watch.lost),
             comm_errors=self.comm_errors(),
             comm_received=sum(link.counters.rx_messages for link in self.links.ground()),
+            estimator=self.estimator_status(),
         )
+
+    def estimator_status(self) -> EstimatorStatus | None:
+        """The onboard estimator's health at this step (None on the ideal path); computed
+        once per step however many messages ask."""
+        onboard = self.onboard
+        if onboard is None:
+            return None
+        cached = self._estimator_status
+        if cached is None or cached.time_usec != self.time_usec:
+            cached = self._estimator_status = onboard.estimator.status(self.time_usec)
+        return cached
 
     def comm_errors(self) -> int:
         """SYS_STATUS ``errors_comm``: frames the ground links refused (unparsable, or by
@@ -478,10 +503,10 @@ class FcuNode:
         for each in self.failures.filter_imu(sample) if sample is not None else ():
             onboard.imu(each)
             self.accel_frd_mps2 = each.accel_frd_mps2
-        state = onboard.state
-        if state is not None and self.nav is None:
-            self.sys_status_due = True  # levelled: the health changes from now on
-        self.nav = state
+        if onboard.ready != self._nav_ready:
+            self._nav_ready = onboard.ready
+            self.sys_status_due = True  # the pre-arm checks pass from now on
+        self.nav = onboard.state
 
     def _control_step(self, time_usec: int, woke_s: float) -> None:
         """Answer the step of ``time_usec``, whose datagram this loop turn read after its
@@ -543,6 +568,9 @@ class FcuNode:
             costs.add("logging", clock() - t3)
         if nav_out is not None:
             self._navigator_events(nav_out)
+        if self.onboard is not None and time_usec >= self._next_nav_check_usec:
+            self._next_nav_check_usec = time_usec + NAV_CHECK_PERIOD_USEC
+            self._nav_failsafe()
 
     @staticmethod
     def _log_estimator(log: FlightLog, onboard: OnboardNavigation, time_usec: int) -> None:
@@ -554,6 +582,45 @@ class FcuNode:
         if tested:
             log.innovations(tested)
             tested.clear()
+
+    def _nav_failsafe(self) -> None:
+        """Act on the estimator's faults in the air (fcu.mission.failsafe.NavWatch): an IMU
+        fault lands at once; a lost or rejected position aid dead-reckons on the IMU and the
+        rangefinder and lands where it is, or only warns, as FS_NAV_ACTION says."""
+        status = self.estimator_status()
+        nav = self.nav
+        if status is None or nav is None:
+            return
+        in_air = self.commander.armed and not self.navigator.on_ground
+        # the odometry gives no fixes below its floor (take-off, the last metre of a landing)
+        seeing = nav.pos_enu_m[2] - self.loop.ground_alt_enu_m > VISION_FLOOR_M
+        fault = self.nav_watch.check(
+            in_air=in_air,
+            imu_lost=status.imu_lost,
+            vision_lost=status.vision_lost and seeing,
+            vision_rejected=status.vision_rejected and seeing,
+        )
+        if fault is None:
+            return
+        self.counters.nav_failsafes += 1
+        land = fault == "imu" or int(self.fcu_params.nav_action) == NAV_ACTION_LAND
+        what = {
+            "imu": "IMU lost",
+            "vision lost": "visual odometry lost",
+            "vision rejected": "visual odometry rejected (camera and IMU out of sync?)",
+        }[fault]
+        refusal = None
+        if land and self.navigator.mode is not FlightMode.LAND:
+            refusal = self.navigator.request_mode(self.t_s, nav, FlightMode.LAND, armed=True)
+        action = "landing" if land else "no action (FS_NAV_ACTION 0)"
+        if fault != "imu" and land:
+            action += " on dead reckoning"
+        if self.flight_log is not None:
+            self.flight_log.event(self.t_s, "failsafe", text=f"{what}: {action}")
+        self.status(
+            mavlink2.MAV_SEVERITY_CRITICAL,
+            f"failsafe: {what}, {action}" + (f" refused: {refusal}" if refusal else ""),
+        )
 
     def _navigator_events(self, nav_out: NavigatorOutput) -> None:
         if nav_out.landed_state != self._reported_landed_state:

@@ -82,6 +82,11 @@ def send_command(link: GcsLink, command: int, *params: float) -> Message:
 
 
 def arm(link: GcsLink, force: bool = False) -> Message:
+    """Arm once the pre-arm checks pass (:meth:`GcsLink.wait_armable`: the FCU's estimator
+    levels on the pad first, as MAVSDK's examples wait for health); a forced arm does not
+    wait."""
+    if not force:
+        link.wait_armable()
     return send_command(link, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196 if force else 0)
 
 
@@ -100,7 +105,9 @@ def takeoff(link: GcsLink, altitude_m: float) -> Message:
 
 
 def start_mission(link: GcsLink) -> Message:
-    """MISSION_START from the first item (arms on the ground, as PX4)."""
+    """MISSION_START from the first item (arms on the ground, as PX4, once the pre-arm checks
+    pass)."""
+    link.wait_armable()
     return send_command(link, mavlink2.MAV_CMD_MISSION_START, 0, 0)
 
 

@@ -244,8 +244,9 @@ class GcsLink:
 
     def wait_armable(self, timeout_s: float = 10.0) -> Message:
         """SYS_STATUS with the pre-arm health bit set, as QGroundControl and MAVSDK wait for
-        before arming: the vehicle has the simulator's data. A ground station that arms on
-        the FCU's first heartbeat can beat the simulator's first step and be refused. A
+        before arming: the vehicle has the simulator's data and its estimator has levelled
+        on the pad. A ground station that arms on the FCU's first heartbeat can beat both
+        and be refused. A
         SYS_STATUS already heard that says so is enough (it comes at 1 Hz)."""
         prearm = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
         latest = self.view.latest.get("SYS_STATUS")

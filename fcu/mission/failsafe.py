@@ -10,7 +10,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 @dataclass(slots=True)
@@ -43,3 +43,34 @@ class LinkWatch:
 
     def silence_s(self, now_s: float) -> float | None:
         return None if self.last_seen_s is None else now_s - self.last_seen_s
+
+
+@dataclass(slots=True)
+class NavWatch:
+    """The estimator's health in the air, checked on the simulated clock (the same flight
+    for the same seed): which fault, if any, the failsafe must act on now.
+
+    Each fault is reported once, on the first check that sees it in the air: the IMU's
+    (``imu_lost``, ESTIMATOR_STATUS's ACCEL_ERROR: land at once), then the position aiding's
+    (``vision_lost``: no odometry fused for EKF2_EV_TOUT; ``vision_rejected``: its fixes
+    rejected for EKF2_EV_REJ_T, e.g. camera and IMU out of sync: FS_NAV_ACTION). A fault that
+    clears and comes back is reported again.
+    """
+
+    reported: set[str] = field(default_factory=set)
+
+    def check(
+        self, *, in_air: bool, imu_lost: bool, vision_lost: bool, vision_rejected: bool
+    ) -> str | None:
+        """The fault to act on now ("imu", "vision lost", "vision rejected") or None."""
+        faults = {"imu": imu_lost, "vision lost": vision_lost, "vision rejected": vision_rejected}
+        for name, present in faults.items():
+            if not present:
+                self.reported.discard(name)
+        if not in_air:
+            return None
+        for name, present in faults.items():
+            if present and name not in self.reported:
+                self.reported.add(name)
+                return name
+        return None

@@ -41,6 +41,7 @@ class FcuCounters:
     stalls: int = 0  # sensor frames the simulator re-sent: our answer did not reach it in time
     sim_losses: int = 0
     gcs_failsafes: int = 0
+    nav_failsafes: int = 0  # estimator faults acted on in the air (FS_NAV_ACTION, IMU)
     commands: int = 0
     forwarded: int = 0
     rejected_nav: int = 0  # ODOMETRY that could not be read or was not finite: not flown on

@@ -28,6 +28,7 @@ from typing import Any, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fcu.estimation.health import EstimatorFlags, EstimatorStatus
 from fcu.guidance.reference import FlatReference
 from fcu.mission.flight_modes import FlightMode
 from sim_bridge.common.frames import (
@@ -100,6 +101,8 @@ class TelemetrySnapshot:
     stalls: int
     comm_errors: int = 0
     comm_received: int = 0
+    # the onboard estimator's health (--nav ekf); None: the simulator's solution is flown
+    estimator: EstimatorStatus | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.time_usec, bool) or not isinstance(self.time_usec, int):
@@ -346,6 +349,10 @@ SENSOR_IMU_BITS = (
     | mavlink2.MAV_SYS_STATUS_SENSOR_3D_MAG
 )
 SENSOR_NAV_BIT = mavlink2.MAV_SYS_STATUS_SENSOR_GPS
+# with the onboard estimator: its aids, healthy while the estimator fuses them (MAVSDK's
+# is_local_position_ok also takes VISION_POSITION present and healthy, offboard.md §4.1)
+SENSOR_VISION_BIT = mavlink2.MAV_SYS_STATUS_SENSOR_VISION_POSITION
+SENSOR_LASER_BIT = mavlink2.MAV_SYS_STATUS_SENSOR_LASER_POSITION
 SENSOR_ATTITUDE_CONTROL_BITS = (
     mavlink2.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
     | mavlink2.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
@@ -391,7 +398,20 @@ def sys_status_bits(s: TelemetrySnapshot) -> tuple[int, int, int]:
         health |= SENSOR_MOTOR_BIT
     if s.armable:
         health |= SENSOR_PREARM_BIT
-    return SENSORS_PRESENT, enabled, health
+    present = SENSORS_PRESENT
+    est = s.estimator
+    if est is not None:
+        present |= SENSOR_VISION_BIT | SENSOR_LASER_BIT
+        enabled |= SENSOR_VISION_BIT | SENSOR_LASER_BIT
+        # on the pad neither aid is fused (the pad position is): healthy while it holds
+        pad = bool(est.flags & EstimatorFlags.CONST_POS_MODE)
+        if s.nav_ok and (pad or est.flags & EstimatorFlags.POS_HORIZ_REL):
+            health |= SENSOR_VISION_BIT
+        if s.nav_ok and (pad or est.flags & EstimatorFlags.POS_VERT_AGL):
+            health |= SENSOR_LASER_BIT
+        if est.imu_lost:
+            health &= ~(SENSOR_IMU_BITS | SENSOR_ATTITUDE_CONTROL_BITS)
+    return present, enabled, health
 
 
 def comm_drop_rate_cpct(errors: int, received: int) -> int:
@@ -483,6 +503,56 @@ def build_debug_float_array(s: TelemetrySnapshot) -> OutgoingMessage:
     )
 
 
+# ESTIMATOR_STATUS of the ideal path (the simulator's solution): attitude, velocity and
+# position all good, nothing tested, no stated error
+_IDEAL_FLAGS = (
+    EstimatorFlags.ATTITUDE
+    | EstimatorFlags.VELOCITY_HORIZ
+    | EstimatorFlags.VELOCITY_VERT
+    | EstimatorFlags.POS_HORIZ_REL
+    | EstimatorFlags.POS_VERT_AGL
+    | EstimatorFlags.PRED_POS_HORIZ_REL
+)
+
+
+def build_estimator_status(s: TelemetrySnapshot) -> OutgoingMessage:
+    """ESTIMATOR_STATUS (230): the onboard estimator's flags, latest test ratios and 1-sigma
+    accuracies (navigation.md §2.5); on the ideal path every solution flag and no error."""
+    est = s.estimator
+    if est is None:
+        fields = dict.fromkeys(
+            (
+                "vel_ratio",
+                "pos_horiz_ratio",
+                "pos_vert_ratio",
+                "mag_ratio",
+                "hagl_ratio",
+                "tas_ratio",
+                "pos_horiz_accuracy",
+                "pos_vert_accuracy",
+            ),
+            0.0,
+        )
+        return OutgoingMessage(
+            "ESTIMATOR_STATUS", {"time_usec": s.time_usec, "flags": int(_IDEAL_FLAGS), **fields}
+        )
+    return OutgoingMessage(
+        "ESTIMATOR_STATUS",
+        {
+            "time_usec": s.time_usec,
+            "flags": int(est.flags),
+            "vel_ratio": est.vel_ratio,
+            "pos_horiz_ratio": est.pos_horiz_ratio,
+            "pos_vert_ratio": est.pos_vert_ratio,
+            "mag_ratio": est.mag_ratio,
+            "hagl_ratio": est.hagl_ratio,
+            "tas_ratio": est.tas_ratio,
+            "pos_horiz_accuracy": est.pos_horiz_accuracy,
+            "pos_vert_accuracy": est.pos_vert_accuracy,
+        },
+    )
+
+
 def build_system_time(s: TelemetrySnapshot) -> OutgoingMessage:
     """SYSTEM_TIME (2): no Unix time on Mars SITL (0 = unknown), boot time of the FCU clock."""
     return OutgoingMessage("SYSTEM_TIME", {"time_unix_usec": 0, "time_boot_ms": s.time_boot_ms})
@@ -504,6 +574,7 @@ BUILDERS: Mapping[int, Builder] = MappingProxyType(
         mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: build_extended_sys_state,
         mavlink2.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY: build_debug_float_array,
         mavlink2.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: build_actuator_output_status,
+        mavlink2.MAVLINK_MSG_ID_ESTIMATOR_STATUS: build_estimator_status,
     }
 )
 

@@ -64,6 +64,7 @@ GCS_LINK_STREAMS: tuple[StreamDefault, ...] = (
     StreamDefault(mavlink2.MAVLINK_MSG_ID_SYSTEM_TIME, 1.0, "PX4-like"),
     StreamDefault(mavlink2.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY, 10.0, "FESO estimate for plots"),
     StreamDefault(mavlink2.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, 10.0, "PX4-like"),
+    StreamDefault(mavlink2.MAVLINK_MSG_ID_ESTIMATOR_STATUS, 5.0, "faults seen within 0.2 s"),
 )
 
 DEFAULT_INTERVALS_US: Mapping[int, int] = MappingProxyType(

@@ -444,6 +444,7 @@ def test_default_rates_follow_the_px4_gcs_link():
         ID.MAVLINK_MSG_ID_SYSTEM_TIME: 1,
         ID.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY: 10,
         ID.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 10,
+        ID.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 5,  # the estimator's health on the ground links
     }
     scheduler = StreamScheduler()
     assert {m: scheduler.interval_us(m) for m in expected_hz} == {
