@@ -1,0 +1,123 @@
+"""The FCU's navigation on its estimator (fcu.estimation.onboard): ready on the pad, the same
+flight however long the pad wait, at rest after a touchdown.
+
+The flights are the simulator core's (its IMU, rangefinder and visual odometry, seeded), flown
+by the FESO controller on the true state so that the estimate is judged open loop.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from fcu.control.controllers import make_controller
+from fcu.control.mixer import mix
+from fcu.estimation.ekf_params import EkfParams
+from fcu.estimation.onboard import SETTLE_S, OnboardNavigation
+from fcu.guidance.waypoints import Waypoint, WaypointTrajectory
+from sim_bridge.environment.gust_profile import GustProfile
+from sim_bridge.plant.actuators import ActuatorCommands
+from sim_bridge.plant.vehicle import VehicleParams
+from sim_bridge.sim_core import GROUND_ALT_M, Observation, SimCore
+from sim_bridge.sim_params import SimParams
+
+RATE_HZ = 400.0
+IDLE = ActuatorCommands(0.0, 0.0, 0.0, 0.0)
+HOP = (  # up to 3 m, 2 m east, down onto the ground and rest there
+    Waypoint((0.0, 0.0, 3.0), hold_s=1.0),
+    Waypoint((2.0, 0.0, 3.0), hold_s=1.0),
+    Waypoint((2.0, 0.0, GROUND_ALT_M - 0.05), hold_s=4.0),
+)
+
+
+@functools.lru_cache(maxsize=4)
+def hop(pad_s: float, seed: int = 3, flight_s: float = 28.0) -> tuple[Observation, ...]:
+    """Every step's observation: ``pad_s`` on the pad, then the hop."""
+    vehicle = VehicleParams()
+    core = SimCore(vehicle, SimParams(), GustProfile(), RATE_HZ, np.random.default_rng(seed))
+    dt = 1.0 / RATE_HZ
+    controller = make_controller("feso", vehicle, dt)
+    trajectory = WaypointTrajectory(
+        (Waypoint((0.0, 0.0, GROUND_ALT_M)), *HOP), speed_max_mps=1.0, accel_max_mps2=1.0
+    )
+    pad_steps = round(pad_s * RATE_HZ)
+    observations = []
+    for k in range(pad_steps + round(flight_s * RATE_HZ)):  # bounded: one step each
+        obs = core.observe()
+        observations.append(obs)
+        if k < pad_steps:
+            core.advance(IDLE)
+            continue
+        t = (k - pad_steps) * dt
+        out = controller.update(t, obs.truth, trajectory.reference_at(t))
+        core.advance(
+            mix(out.inputs, obs.truth.euler_rad, obs.truth.euler_rate_rad_s, vehicle).commands
+        )
+    return tuple(observations)
+
+
+def fly(observations: tuple[Observation, ...], pad_s: float) -> tuple[OnboardNavigation, list]:
+    """The FCU's order: the step's slow sensors, then its IMU; lift-off with the first
+    commanded step. Returns the navigation and (step, estimate, truth) of every flight step."""
+    nav = OnboardNavigation(EkfParams(), VehicleParams().gravity_mps2)
+    pad_steps = round(pad_s * RATE_HZ)
+    flight = []
+    for k, obs in enumerate(observations):
+        if obs.range is not None:
+            nav.range(obs.range)
+        if obs.vio is not None:
+            nav.vision(obs.vio)
+        nav.imu(obs.imu)
+        if k >= pad_steps:
+            assert nav.state is not None
+            flight.append((k - pad_steps, nav.state, obs.truth))
+            nav.lift_off()
+    return nav, flight
+
+
+def test_ready_only_after_levelling_and_settling_with_the_reason_before():
+    observations = hop(3.0)
+    nav = OnboardNavigation(EkfParams(), VehicleParams().gravity_mps2)
+    assert not nav.ready and "not aligned" in nav.reason
+    ready_at = None
+    for k, obs in enumerate(observations[: round(3.0 * RATE_HZ)]):
+        nav.imu(obs.imu)
+        if nav.ready and ready_at is None:
+            ready_at = k / RATE_HZ
+        if ready_at is None and nav.estimator.aligned:
+            assert nav.reason == "estimator settling on the pad"
+    # EKF2_ALIGN_T of levelling, then SETTLE_S of pad fusion (one step of slack each)
+    expected = EkfParams().align_time_s + SETTLE_S
+    assert ready_at is not None and abs(ready_at - expected) <= 2.5 / RATE_HZ, ready_at
+    assert nav.reason == ""
+
+
+def test_the_flight_is_the_same_however_long_the_vehicle_waited_on_the_pad():
+    """The estimator holds once ready, so the pad wait (the wall clock decides it in a SITL
+    run) changes no estimate of the flight: bit for bit, for the same seed."""
+    short, long_ = (fly(hop(pad), pad)[1] for pad in (2.5, 4.75))
+    assert len(short) == len(long_)
+    for (k, a, _), (_, b, _) in zip(short, long_, strict=True):
+        assert (a.pos_enu_m, a.vel_enu_mps, a.euler_rad) == (
+            b.pos_enu_m,
+            b.vel_enu_mps,
+            b.euler_rad,
+        ), k
+
+
+def test_after_the_touchdown_the_estimate_rests_with_the_vehicle():
+    """On the ground below the rangefinder's minimum and the odometry's floor, the rest
+    detector's zero-velocity fusion holds the estimate: it neither drifts nor runs away."""
+    nav, flight = fly(hop(2.5), 2.5)
+    assert nav.at_rest
+    last_s = [(e, t) for k, e, t in flight if k >= len(flight) - round(3.0 * RATE_HZ)]
+    drift = np.array([e.pos_enu_m for e, _ in last_s])
+    speed = np.array([np.linalg.norm(e.vel_enu_mps) for e, _ in last_s])
+    error = np.array([np.subtract(e.pos_enu_m, t.pos_enu_m) for e, t in last_s])
+    # 1 cm of drift in the last 3 s and 2 cm/s: the zero-velocity noise (EKF2_ZVEL_NOISE 5 cm/s)
+    # fused at 50 Hz holds it far tighter than the landing detector's 10 cm/s and 10 cm
+    assert np.ptp(drift, axis=0).max() < 0.01, np.ptp(drift, axis=0)
+    assert speed.max() < 0.02, speed.max()
+    # on the ground the height is the ground's within the range noise (2.5 cm)
+    assert np.abs(error[:, 2]).max() < 0.05, np.abs(error[:, 2]).max()
