@@ -16,6 +16,7 @@ retries and the GCS-loss failsafe run on the wall clock. Telemetry stamps (``tim
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import select
 import sys
@@ -450,6 +451,7 @@ class FcuNode:
                 self.flight_log.sensor_message(msg)
             if onboard is not None:
                 sample = hil_codec.distance_sensor_to_sample(msg)
+                sample = dataclasses.replace(sample, time_usec=self._on_step_grid(sample.time_usec))
                 for each in self.failures.filter_range(sample, now_usec=self.time_usec):
                     onboard.range(each)
         elif kind == "ODOMETRY":
@@ -494,6 +496,17 @@ class FcuNode:
                 self.flight_log.message(msg)
                 if kind == "STATUSTEXT":
                     self.flight_log.status(msg.severity, msg.text, "sim")
+
+    def _on_step_grid(self, ms_stamp_usec: int) -> int:
+        """The simulator's step time within the millisecond a ``time_boot_ms`` stamp names
+        (DISTANCE_SENSOR's capture time): the capture is on the step grid, at most one step
+        of which falls in a millisecond up to 1 kHz; else the stamp itself. Without this the
+        lost fraction of a millisecond would depend on the lift-off's phase, and the same
+        seed would not give the same flight."""
+        rate_hz = 1.0 / self.dt_s
+        k = math.ceil(ms_stamp_usec * rate_hz / 1e6 - 1e-9)
+        grid_usec = round(k * 1e6 / rate_hz)
+        return grid_usec if 0 <= grid_usec - ms_stamp_usec < 1000 else ms_stamp_usec
 
     def _estimate_step(self, onboard: OnboardNavigation, msg: mavlink2.MAVLink_message) -> None:
         """The step's IMU sample (through any injected failure) into the estimator, and its
@@ -568,8 +581,11 @@ class FcuNode:
             costs.add("logging", clock() - t3)
         if nav_out is not None:
             self._navigator_events(nav_out)
-        if self.onboard is not None and time_usec >= self._next_nav_check_usec:
-            self._next_nav_check_usec = time_usec + NAV_CHECK_PERIOD_USEC
+        # on the flight clock (from the first arming), so the checks fall on the same steps of
+        # the flight whenever it started
+        flight_usec = round(t_s * 1e6)
+        if self.onboard is not None and flight_usec >= self._next_nav_check_usec:
+            self._next_nav_check_usec = flight_usec + NAV_CHECK_PERIOD_USEC
             self._nav_failsafe()
 
     @staticmethod

@@ -417,6 +417,7 @@ def fly_and_report(
         outcome=outcome,
         wall_time_s=time.perf_counter() - wall0,
         sim_params=sim_param_values(args),
+        nav=args.nav,
     )
     print(format_fly_report(report))
     if args.report is not None:

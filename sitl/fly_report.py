@@ -40,13 +40,15 @@ def fly_report(
     outcome: FlightOutcome,
     wall_time_s: float,
     sim_params: Mapping[str, float] | None = None,
+    nav: str = "ekf",
 ) -> dict[str, object]:
     """The JSON report; figures that cannot be computed (no log) are null.
 
-    ``sim_params`` are the ``--sim-param`` values the simulator started with (``sim_params``
+    ``nav`` is what the controller flew on (``--nav``: ekf or ideal). ``sim_params`` are the
+    ``--sim-param`` values the simulator started with (``sim_params``
     of the report: the true plant's model errors, the navigation error ...; empty for none).
     """
-    report: dict[str, object] = {"controller": controller}
+    report: dict[str, object] = {"controller": controller, "nav": nav}
     plot_path: Path | None = log_path.with_suffix(".png")
     estimate_plot_path: Path | None = None
     try:

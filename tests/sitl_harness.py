@@ -162,6 +162,18 @@ def running_sitl(**kwargs: object) -> Iterator[Sitl]:
         sitl.stop()
 
 
+ARMING_COMMANDS = frozenset(
+    {
+        mavlink2.MAV_CMD_COMPONENT_ARM_DISARM,
+        mavlink2.MAV_CMD_MISSION_START,
+        mavlink2.MAV_CMD_NAV_TAKEOFF,
+    }
+)
+# the estimator is ready after 2 s of simulated time: 2 s of wall time at --speed 1, ten
+# times that for a loaded machine
+ARMABLE_TIMEOUT_S = 20.0
+
+
 class GroundStation(GcsLink):
     """The library's ground-station link, bound where the FCU's GCS link sends, plus what the
     tests inspect: every MISSION_ITEM_REACHED with the position at that moment, and (when
@@ -232,9 +244,19 @@ class GroundStation(GcsLink):
     # ---- commands -----------------------------------------------------------------------
 
     def command(
-        self, command: int, *params: float, timeout_s: float = 5.0
+        self, command: int, *params: float, timeout_s: float = 5.0, when_armable: bool = True
     ) -> mavlink2.MAVLink_message:
-        """COMMAND_LONG (unset params NaN, as MAVSDK sends) and its COMMAND_ACK."""
+        """COMMAND_LONG (unset params NaN, as MAVSDK sends) and its COMMAND_ACK.
+
+        A command that arms (ARM with param1 1, MISSION_START, NAV_TAKEOFF) first waits for the
+        pre-arm checks, as a ground station does (the FCU's estimator levels on the pad for
+        2 s of simulated time after start); ``when_armable`` False sends it at once (to see
+        a refusal)."""
+        arming = command in ARMING_COMMANDS and (
+            command != mavlink2.MAV_CMD_COMPONENT_ARM_DISARM or (params and params[0] == 1)
+        )
+        if arming and when_armable:
+            self.wait_armable(ARMABLE_TIMEOUT_S)
         values = list(params) + [math.nan] * (7 - len(params))
         self.mav.command_long_send(self.target_system, self.target_component, command, 0, *values)
         return self.wait(

@@ -207,6 +207,14 @@ class Estimator:
         a hold on the pad): the time since the last one is not integrated."""
         self._last_imu_usec = None
         self._acc_da, self._acc_dv, self._acc_dt_s = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 0.0
+        self._next_pad_usec = 0  # the rest fusion's phase restarts with the clock
+
+    def catch_up(self) -> None:
+        """Run the delayed filter up to the last IMU sample (before a hold: a hold of any
+        length then resumes from the same filter state, and the horizon lags again from the
+        resume on)."""
+        if self.ekf is not None and self._last_imu_usec is not None:
+            self._run_horizon(self._last_imu_usec)
 
     def leave_pad(self) -> None:
         """The vehicle is leaving the pad: the zero-velocity and pad-position fusion stops

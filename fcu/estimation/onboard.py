@@ -82,6 +82,7 @@ class OnboardNavigation:
         self._settled_usec: int | None = None  # the stamp from which the estimate is ready
         self.flying = False  # the rotors have been commanded: every sample is fused
         self._resume = False  # the next IMU sample restarts the estimator's clock
+        self._holding = False
         self._estimate: Estimate | None = None
 
     # ---- state ----
@@ -123,7 +124,12 @@ class OnboardNavigation:
     def imu(self, sample: ImuInput) -> None:
         est = self.estimator
         if not self.flying and self.ready:
-            return  # holding on the pad
+            # holding on the pad: nothing is fused, but the IMU is alive (its health timeout)
+            if not self._holding:
+                self._holding = True
+                est.catch_up()  # the hold's length then changes nothing
+            est.health.last_imu_usec = int(sample.time_usec)
+            return
         if self._resume:
             self._resume = False
             est.restart_clock()

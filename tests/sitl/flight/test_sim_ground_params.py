@@ -92,6 +92,8 @@ def sim_param_read(gcs: GroundStation, name: str) -> float:
 
 def test_ground_params_start_set_on_the_pad_and_are_refused_in_flight(tmp_path: Path) -> None:
     start = [f"--sim-param=SIM_MASS_SCL={MASS_SCALE}", f"--sim-param=SIM_NAV_WHITE={WHITE_M}"]
+    # the navigation error is the simulator's solution's: flown on with --nav ideal only
+    start.append("--nav=ideal")
     with running_sitl(speed="max", seed=4, log_dir=tmp_path, extra=start) as sitl:
         gcs = GroundStation(sitl)
         gcs.wait_heartbeat()

@@ -161,7 +161,7 @@ def test_fcu_reports_simulator_loss_and_disarms_on_the_ground() -> None:
         gcs.wait_statustext("simulator data lost")
         assert hb.get_srcComponent() == 1
         # arming is refused while the simulator is silent, with the reason
-        ack = gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        ack = gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1, when_armable=False)
         assert ack.result == mavlink2.MAV_RESULT_DENIED
         gcs.wait_statustext("arm refused")
     finally:

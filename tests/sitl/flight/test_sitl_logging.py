@@ -23,6 +23,7 @@ from mcap.reader import make_reader
 from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import GroundStation, Sitl, mission_item, running_sitl, start_sitl
 
+from fcu.estimation.ekf_params import EkfParams
 from logs.raw_frame import decode_raw_frame
 from logs.topics import LOG_EPOCH_NS, NS_PER_S
 
@@ -126,9 +127,16 @@ def test_every_topic_is_present_at_its_rate(logged_flight) -> None:
     ):
         assert len(by_topic[topic]) == flying, (topic, len(by_topic[topic]), flying)
     # Foxglove views at 50 Hz of simulated time; /tf carries truth, estimate and the static map
-    for topic in ("/viz/pose_truth", "/viz/pose_est"):
-        assert abs(len(by_topic[topic]) - flight_s * 50) <= 3, (topic, len(by_topic[topic]))
-    assert abs(len(by_topic["/tf"]) - 2 * flight_s * 50) <= 6
+    # (the estimate's pose from the estimator's first estimate on: it levels for EKF2_ALIGN_T
+    # on the pad first, and there is no estimate before)
+    estimated_s = flight_s - EkfParams().align_time_s
+    for topic, span_s in (("/viz/pose_truth", flight_s), ("/viz/pose_est", estimated_s)):
+        assert abs(len(by_topic[topic]) - span_s * 50) <= 3, (topic, len(by_topic[topic]))
+    assert abs(len(by_topic["/tf"]) - (flight_s + estimated_s) * 50) <= 6
+    # the estimator's own topics: its state at every step from its first estimate on, and
+    # the innovations of every fused (or rejected) rangefinder and odometry sample
+    assert abs(len(by_topic["/fcu/est/state"]) - estimated_s * RATE_HZ) <= 8
+    assert by_topic["/fcu/est/innovations"]
     # the GCS link both ways, decoded messages of both ends, events, modes, log, clock
     assert by_topic["/mavlink/raw/fcu_to_gcs"] and by_topic["/mavlink/raw/gcs_to_fcu"]
     assert "/mavlink/255/190/MISSION_ITEM_INT" in by_topic

@@ -31,7 +31,7 @@ HOP = (  # up to 3 m, 2 m east, down onto the ground and rest there
 )
 
 
-@functools.lru_cache(maxsize=4)
+@functools.lru_cache(maxsize=3)
 def hop(pad_s: float, seed: int = 3, flight_s: float = 28.0) -> tuple[Observation, ...]:
     """Every step's observation: ``pad_s`` on the pad, then the hop."""
     vehicle = VehicleParams()
@@ -96,7 +96,9 @@ def test_ready_only_after_levelling_and_settling_with_the_reason_before():
 def test_the_flight_is_the_same_however_long_the_vehicle_waited_on_the_pad():
     """The estimator holds once ready, so the pad wait (the wall clock decides it in a SITL
     run) changes no estimate of the flight: bit for bit, for the same seed."""
-    short, long_ = (fly(hop(pad), pad)[1] for pad in (2.5, 4.75))
+    # ready at 2 s: a hold of a step or two, shorter than the pad fusion's period and the
+    # fusion horizon's lag (EKF2_DELAY_MAX 200 ms), and one far longer
+    short, long_ = (fly(hop(pad), pad)[1] for pad in (2.0075, 4.75))
     assert len(short) == len(long_)
     for (k, a, _), (_, b, _) in zip(short, long_, strict=True):
         assert (a.pos_enu_m, a.vel_enu_mps, a.euler_rad) == (
