@@ -2,7 +2,10 @@
 
 Each model predicts the measurement at its own time ``t_fuse``, which the fusion step passes
 up to one EKF2_PREDICT_US behind the filter: position and height are moved back along the
-velocity by ``lag_s`` (the rest changes by far less than its noise in 10 ms).
+velocity by ``lag_s``, and the velocity along the last prediction step's acceleration (at
+1 m/s^2, a 15 degree bank, 10 ms are 1 cm/s: a third of the odometry's noise, along the
+acceleration, where the filter would read it as tilt); the rest changes by far less than its
+noise in 10 ms.
 
 Range (slant range along the body down axis to flat ground at ``ground_alt_m``):
 h = (z - ground) / c with c = R[2][2] = cos(roll) cos(pitch), the world-up component of the
@@ -98,9 +101,12 @@ def vision_pos_model(
     return rows, [pos_enu_m[i] - predicted[i] for i in axes], [variance] * len(axes)
 
 
-def vision_vel_model(ekf: ErrorStateFilter, vel_enu_mps: Vec3, variance: float) -> Model:
-    """Rows of an odometry velocity (turned into ENU)."""
-    vx, vy, vz = ekf.vel_enu_mps
+def vision_vel_model(
+    ekf: ErrorStateFilter, vel_enu_mps: Vec3, variance: float, lag_s: float = 0.0
+) -> Model:
+    """Rows of an odometry velocity (turned into ENU), of ``lag_s`` before the filter."""
+    v, a = ekf.vel_enu_mps, ekf.acc_enu_mps2
+    vx, vy, vz = v[0] - a[0] * lag_s, v[1] - a[1] * lag_s, v[2] - a[2] * lag_s
     c, s = math.cos(ekf.ev_yaw_offset_rad), math.sin(ekf.ev_yaw_offset_rad)
     predicted = (c * vx - s * vy, s * vx + c * vy, vz)
     rows = np.zeros((3, N_ERR))

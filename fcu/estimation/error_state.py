@@ -165,6 +165,9 @@ class ErrorStateFilter:
         self.accel_bias_flu_mps2: Vec3 = (0.0, 0.0, 0.0)
         self.ev_pos_offset_m: Vec3 = (0.0, 0.0, 0.0)
         self.ev_yaw_offset_rad = 0.0
+        # the world acceleration of the last prediction step, (v_new - v_old) / dt: what a
+        # measurement of a moment within that step is moved back along (aiding's lag_s)
+        self.acc_enu_mps2: Vec3 = (0.0, 0.0, 0.0)
         tilt = params.tilt_init_rad if tilt_sigma_rad is None else tilt_sigma_rad
         p0 = [tilt**2, tilt**2, yaw_sigma_rad**2]
         p0 += [0.01] * 3 + [0.01] * 3  # at rest on the pad, where it is placed: 0.1 m(/s) 1-sigma
@@ -217,6 +220,8 @@ class ErrorStateFilter:
             p0[2] + (v0[2] + v1[2]) * h,
         )
         self.vel_enu_mps = v1
+        if dt_s > 0.0:
+            self.acc_enu_mps2 = (ex / dt_s, ey / dt_s, ez / dt_s - self.gravity_mps2)
         dq = quat_from_rotation_vector((ax, ay, az))
         self.q_enu_flu = quat_normalize(quat_multiply(self.q_enu_flu, dq))
         self.time_usec = int(time_usec)

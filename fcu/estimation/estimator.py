@@ -415,7 +415,7 @@ class Estimator:
             if from_message:
                 var = max(sample.vel_variance_m2ps2, var)
             vel = rotate_about_z(sample.vel_enu_mps, heading)
-            model = vision_vel_model(ekf, vel, var)
+            model = vision_vel_model(ekf, vel, var, lag_s)
             if self._apply(t, "vision_vel", model, p.vision_vel_gate_sd, c):
                 health.vel_fused_usec = t
             else:
