@@ -17,23 +17,34 @@ from sim_bridge.common.params import param
 class EkfParams:
     """Noise, delays, gates and time constants of the estimator."""
 
+    # The IMU noises are the simulated part's with a factor 4 of margin, not PX4's defaults
+    # (0.015, 0.35: for vibration on a small multirotor). SIM_GYR_RND / SIM_ACC_RND are 0.005
+    # rad/s and 0.05 m/s^2 per 400 Hz sample, 0.0025 and 0.025 as the mean over one 10 ms
+    # filter step (a BMI-160's 0.007 deg/s/sqrt(Hz) and 180 ug/sqrt(Hz) give 0.0012 and
+    # 0.018, navigation.md §1.2). PX4's values tell the filter that the inertial path is 6 and
+    # 14 times worse than it is, so it follows the odometry's 3 cm/s noise and the rangefinder's
+    # tilt reading: 0.3 deg of tilt error, 13 mm/s of velocity error on the S2 figure eight,
+    # which the controller flies (docs/gain_design.md, "Flying on the estimator"). Margins of
+    # 1, 2 and 4 fly within 0.7 mm of each other; 4 covers the IMU's turn-on biases and walks
+    # (SIM_ACC_BIAS, SIM_GYR_BIAS), the first-order coning and sculling within a step and
+    # vibration the simulator does not model.
     gyro_noise_rad_s: float = param(
-        0.015,
+        0.01,
         name="EKF2_GYR_NOISE",
         minimum=0.0001,
         maximum=0.1,
         unit="rad/s",
-        description="gyro noise for covariance prediction (PX4 default, navigation.md §2.3)",
+        description="gyro noise for covariance prediction (4 x SIM_GYR_RND's 10 ms mean)",
     )
     accel_noise_mps2: float = param(
-        0.35,
+        0.1,
         name="EKF2_ACC_NOISE",
         minimum=0.01,
         maximum=1.0,
         unit="m/s^2",
         description=(
-            "accelerometer noise for covariance prediction (PX4 default: about 20 x a"
-            " BMI-160's 0.018 m/s^2 at 100 Hz, for vibration and model error; §2.3)"
+            "accelerometer noise for covariance prediction (4 x SIM_ACC_RND's 10 ms mean;"
+            " PX4's 0.35 is 20 x a BMI-160's 0.018 m/s^2 at 100 Hz, for vibration)"
         ),
     )
     gyro_bias_noise: float = param(
@@ -130,21 +141,28 @@ class EkfParams:
         unit="SD",
         description="range innovation gate (PX4 default)",
     )
+    # the odometry's white noise, SIM_VIO_POS / SIM_VIO_VEL (navigation.md §6.2); its drift
+    # is the EKF2_EV_PRW / EKF2_EV_YRW states'. PX4's 0.1 m and 0.1 m/s are for a generic
+    # external vision system. The velocity's 3 cm/s gets a margin to 5 cm/s: the fix is also
+    # turned by the heading drift (1.5 cm/s at 1.5 m/s and 10 mrad), which the filter models
+    # only through its heading state, and at 3 cm/s the reported position accuracy covered the
+    # true error 80 % of the time on a flight with the IMU's turn-on biases (seed 11 of
+    # tests/unit/estimation/test_estimator_flight.py), not 95 %
     vision_pos_noise_m: float = param(
-        0.1,
+        0.02,
         name="EKF2_EVP_NOISE",
         minimum=0.01,
         maximum=10.0,
         unit="m",
-        description="vision position noise floor (PX4 default; message variance used above it)",
+        description="vision position noise (SIM_VIO_POS; the message's variance above it, mode 0)",
     )
     vision_vel_noise_mps: float = param(
-        0.1,
+        0.05,
         name="EKF2_EVV_NOISE",
         minimum=0.01,
         maximum=2.0,
         unit="m/s",
-        description="vision velocity noise floor (PX4 default; message variance used above it)",
+        description="vision velocity noise (SIM_VIO_VEL, margin; message variance above, mode 0)",
     )
     vision_yaw_noise_rad: float = param(
         0.1,
@@ -298,13 +316,18 @@ class EkfParams:
         unit="s",
         description="output predictor velocity time constant (PX4 default)",
     )
+    # The output's position correction moves it without a velocity to match: the controller
+    # sees position and velocity disagree by the filter's position error / EKF2_TAU_POS and
+    # holds the compromise as tracking error (at 0.25 s, PX4's default, 5 mm/s sustained for
+    # seconds on the S2 figure eight). At 1 s the control error falls from 10.1 to 6.9 mm;
+    # the price is that the output takes 1 s to follow a position correction
     tau_pos_s: float = param(
-        0.25,
+        1.0,
         name="EKF2_TAU_POS",
         minimum=0.1,
         maximum=1.0,
         unit="s",
-        description="output predictor position time constant (PX4 default)",
+        description="output predictor position time constant (PX4's is 0.25; see the source)",
     )
     delay_max_ms: float = param(
         200.0,

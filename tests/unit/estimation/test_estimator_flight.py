@@ -8,10 +8,12 @@ receive, when it would receive it.
 
 The filter carries the odometry's drift as states (frame position and heading offset, random
 walks EKF2_EV_PRW / EKF2_EV_YRW equal to SIM_VIO_PRW / SIM_VIO_YRW), so the reported accuracy
-grows as the drift does. Measured on seeds 7, 11 (IMU biases) and 7 (no bias): 100 % of
-the range and vision test ratios below 1; 100 % of the per-axis errors within 1.96 sigma
+grows as the drift does. Measured on seeds 7, 11 (IMU biases) and 7 (no bias), with
+PX4's noise defaults: 100 % of the range and vision test ratios below 1 (with the sensors' own
+figures a few fixes in a thousand fall beyond the 3-SD velocity gate, as a Gaussian's do);
+100 % of the per-axis errors within 1.96 sigma
 (87-100 % within 1 sigma horizontally, the drift's one realisation; 83-100 % vertically,
-where EKF2_RNG_NOISE's PX4 default 0.1 m is four times the simulated LIDAR's 2.5 cm);
+EKF2_RNG_NOISE being the simulated LIDAR's 2.5 cm);
 position error at most 5.5 / 7.5 / 2.9 cm (E / N / U).
 """
 
@@ -115,7 +117,12 @@ def test_flight_error_is_within_the_drift_bound_and_innovations_pass_their_gates
     share = float((ratios < 1.0).mean())
     assert share >= 0.99, f"{share:.2%} of {ratios.size} test ratios below 1, want 99 %"
     assert est.counts.vision.fused > 700 and est.counts.range.fused > 1000
-    assert est.counts.vision.rejected_gate == 0
+    # EKF2_EVV_NOISE is the odometry's true 3 cm/s, so its 3-SD gate (EKF2_EVV_GATE) turns away
+    # a good fix whenever one of its three Gaussian axes falls beyond 3 sigma: 3 x 0.27 % =
+    # 0.8 % of the fixes; 2 % is that with room for one seed's spread (7 of 829 expected, up
+    # to 17 allowed), and far below what a wrong model would reject
+    rejected = est.counts.vision.rejected_gate / est.counts.vision.received
+    assert rejected <= 0.02, f"{rejected:.2%} of the fixes gated out, want <= 2 %"
 
 
 @pytest.mark.parametrize(("seed", "imu_bias"), FLIGHT_SEEDS)
