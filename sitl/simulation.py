@@ -18,7 +18,7 @@ import numpy as np
 from fcu.control.control_types import Controller, ControlOutput
 from fcu.control.controllers import make_controller
 from fcu.control.flat_controller import FlatController
-from fcu.control.flat_gains import FlatGains
+from fcu.control.flat_gains import FlatGains, estimator_navigation_gains
 from fcu.control.loop import LoopOutput
 from fcu.control.mixer import mix
 from fcu.control.pid import PidGains
@@ -269,7 +269,10 @@ def simulate(
     plant_params = model_error_plant(plant_params, config.mass_scale, config.damping_scale)
     if config.actuator_lag_s is not None:
         plant_params = dataclasses.replace(plant_params, actuator_lag_s=config.actuator_lag_s)
-    gains = config.flat_gains or FlatGains()
+    # on the estimator the flat controllers fly its profile, unless the config names gains
+    gains = config.flat_gains or (
+        estimator_navigation_gains(FlatGains()) if config.nav == "ekf" else FlatGains()
+    )
     # a third child leaves the first two as they were: flights without the noise are unchanged
     # (spawn(n) begins with the children of spawn(4): the ekf path's sensors leave them as
     # they were)

@@ -256,6 +256,22 @@ def position_only_gains() -> FlatGains:
     )
 
 
+ESTIMATOR_FUSION_RAD_S = 100.0  # FLT_POS_W = FLT_VEL_W on the estimator's output
+
+
+def estimator_navigation_gains(gains: FlatGains) -> FlatGains:
+    """The profile for flying on the FCU's own estimator (``--nav ekf``): the aided
+    observers' kinematic filter follows the estimate at 100 rad/s (a 10 ms lag) instead of
+    blending it at FLT_POS_W 2 and FLT_VEL_W 5 rad/s. The estimate is already the fix blended
+    with the inertial path at IMU rate (the output predictor); blending it again lags its
+    position by about 0.5 s and its velocity by 0.2 s behind what the estimate says, and the
+    control error is measured on the estimate. On the S2 figure eight this halves the control
+    error (docs/gain_design.md, "Flying on the estimator"). The rest of ``gains`` is kept."""
+    return dataclasses.replace(
+        gains, fusion_pos_rad_s=ESTIMATOR_FUSION_RAD_S, fusion_vel_rad_s=ESTIMATOR_FUSION_RAD_S
+    )
+
+
 def noisy_navigation_gains(gains: FlatGains) -> FlatGains:
     """The §11 setting for noisy navigation: omega_o = 15 on every channel, delta_min 0.5 mm."""
     return dataclasses.replace(
