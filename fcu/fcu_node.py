@@ -27,7 +27,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fcu.commander import ArmCheck, Commander
-from fcu.control.flat_gains import FlatGains
+from fcu.control.flat_gains import FlatGains, estimator_navigation_gains
 from fcu.control.loop import IDLE, ControlLoop, LoopOutput
 from fcu.estimation.ekf_params import EkfParams
 from fcu.estimation.health import EstimatorStatus
@@ -131,8 +131,11 @@ class FcuNode:
         self.system_id = system_id
         self.ltp = ltp
         self.dt_s = 1.0 / rate_hz
+        # on the estimator the flat controllers follow its estimate closely (it is already the
+        # fix blended with the inertial path): the gains profile of fcu.control.flat_gains
+        gains = estimator_navigation_gains(FlatGains()) if nav_source == "ekf" else FlatGains()
         self.params = ParameterServer(
-            [fcu_params, VehicleParams(), FlatGains(), NavParams(), EkfParams()],
+            [fcu_params, VehicleParams(), gains, NavParams(), EkfParams()],
             guard=flight_guard(self),
         )
         self.nav_source = nav_source
@@ -154,9 +157,7 @@ class FcuNode:
         self.commander = Commander(
             self.navigator, self.missions, self.streams, ltp, self._arm_check
         )
-        self.loop = ControlLoop(
-            VehicleParams(), FlatGains(), controller_name(fcu_params), self.dt_s
-        )
+        self.loop = ControlLoop(VehicleParams(), gains, controller_name(fcu_params), self.dt_s)
         self.router = Router()
         self.counters = FcuCounters()
         self.costs = StepCosts()  # wall time per section of the loop, printed at exit
