@@ -19,6 +19,12 @@ from fcu.estimation.onboard import NAV_SOURCES
 from sim_bridge import arg_types
 from sim_bridge.common.speed_factor import parse_speed
 from sim_bridge.environment.gust_profile import CALM_NAMES
+from sim_bridge.sensors.texture_profile import (
+    BUNDLED_TEXTURE_PROFILES,
+    UNIFORM_NAMES,
+    TextureProfileError,
+    resolve_texture_profile,
+)
 from sim_bridge.sim_params import start_values
 from sim_bridge.wire.ports import VehiclePorts, instance_ports
 
@@ -54,6 +60,13 @@ def add_sitl_arguments(
         "--gusts",
         default=gusts_default,
         help=f"gust profile: file, bundled name or calm (default {gusts_default})",
+    )
+    parser.add_argument(
+        "--texture",
+        default="uniform",
+        help="ground texture under the visual odometry's camera: uniform (good everywhere,"
+        f" the default), a bundled profile ({', '.join(BUNDLED_TEXTURE_PROFILES)}) or a JSON"
+        " file of featureless regions, where the odometry gives no fix",
     )
     parser.add_argument("--seed", type=arg_types.seed, default=0)
     parser.add_argument(
@@ -146,6 +159,13 @@ def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> La
     for the log's metadata, to the FCU.
     """
     sim_params = sim_param_values(args)
+    texture = getattr(args, "texture", "uniform")
+    try:
+        resolve_texture_profile(texture)  # refused here, before anything starts
+    except TextureProfileError as exc:
+        raise CliError(f"--texture: {exc}") from None
+    if texture not in BUNDLED_TEXTURE_PROFILES and texture.strip().lower() not in UNIFORM_NAMES:
+        texture = str(Path(texture).resolve())  # the simulator need not share our folder
     i = args.instance
     defaults = instance_ports(i)
     ports = VehiclePorts(
@@ -164,6 +184,7 @@ def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> La
         f"--gusts={args.gusts if sim_gusts is None else sim_gusts}",
         f"--seed={args.seed}",
         f"--port={ports.sim}",
+        f"--texture={texture}",
     ]
     assignments = [f"{name}={value!r}" for name, value in sim_params.items()]
     sim_args += [f"--param={a}" for a in assignments]
@@ -205,6 +226,7 @@ def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> La
         f"  API link  udp 127.0.0.1:{ports.api_bind} -> 127.0.0.1:{ports.api_remote}\n"
         f"  simulator udp 127.0.0.1:{ports.sim} (HIL lockstep)\n"
         + (f"  sim params {' '.join(assignments)}\n" if assignments else "")
+        + (f"  texture   {texture}\n" if texture != "uniform" else "")
         + (
             "  signing   on: the GCS and API links sign and require MAVLink 2 signatures\n"
             if getattr(args, "signing_key", None) is not None

@@ -28,6 +28,7 @@ from sim_bridge.common.strict_json import DuplicateKeyError, unique_keys
 
 GOOD_TEXTURE = 1.0
 BUNDLED_TEXTURE_PROFILES = ("sand_strip",)
+UNIFORM_NAMES = ("uniform", "none")  # good texture everywhere
 
 
 class TextureProfileError(ValueError):
@@ -106,7 +107,7 @@ def parse_texture_profile(text: str | bytes, source: str = "texture profile") ->
 
 def resolve_texture_profile(arg: str) -> TextureProfile:
     """A profile from a command-line argument: "uniform", a bundled name or a file path."""
-    if arg.strip().lower() in ("uniform", "none"):
+    if arg.strip().lower() in UNIFORM_NAMES:
         return TextureProfile()
     if arg in BUNDLED_TEXTURE_PROFILES:
         resource = resources.files(__package__).joinpath("texture_profiles", f"{arg}.json")
