@@ -9,7 +9,9 @@ per-sensor buffers, ordered by their fusion time (the capture time: ``time_usec`
 sample is capture-stamped, else ``time_usec`` minus EKF2_RNG_DELAY / EKF2_EV_DELAY), and are
 fused in time order at the first filter step at or past it (within one EKF2_PREDICT_US, the
 models moving the position back along the velocity by the difference). A sample that
-arrives older than the horizon cannot be fused any more: it is counted late. Until the first
+arrives older than the horizon cannot be fused any more: it is counted late; one
+capture-stamped more than a filter period after its arrival (the IMU's newest sample) cannot
+be true and is counted as from the future (a sensor clock out of sync). Until the first
 range or vision sample, or until the specific force at the horizon leaves gravity by more
 than EKF2_ALIGN_ATOL (lift-off), the vehicle is on the pad: the filter fuses zero velocity and
 the pad position (EKF2_ZVEL_NOISE) at 50 Hz, so the biases settle before lift-off.
@@ -268,6 +270,16 @@ class Estimator:
         arrival = self._last_imu_usec or 0
         if t_fuse < self.ekf.time_usec:
             c.rejected_late += 1
+            if sensor == "vision":
+                self.health.vision_result(arrival, fused=False)
+            return False
+        if capture_stamped and t_fuse > arrival + self._predict_usec:
+            # captured after it arrived: impossible, so the sensor's clock has left the IMU's
+            # (Ingenuity's flight 53). Queued, it would wait for the horizon and be fused as
+            # the state of a later instant, a position error of the speed times the offset
+            # that the gate lets through while the filter's variance is large. Within one
+            # filter period of the arrival it is the same instant to the filter.
+            c.rejected_future += 1
             if sensor == "vision":
                 self.health.vision_result(arrival, fused=False)
             return False

@@ -11,8 +11,9 @@ the last times and the latest test ratios; :meth:`HealthMonitor.status` turns th
 - ``vision_lost``: the newest fix that was fused, or that waits in the buffer for the fusion
   horizon, was captured more than EKF2_EV_TOUT before ``now_usec``; False before the first fix
   (on the pad and below the camera's minimum height there is none to lose).
-- ``vision_rejected``: fixes rejected one after another (innovation gate, or older than the
-  fusion horizon when they arrived: the stamps of a camera out of sync with the IMU), their
+- ``vision_rejected``: fixes rejected one after another (innovation gate, older than the
+  fusion horizon when they arrived, or stamped after their arrival: the stamps of a camera
+  out of sync with the IMU), their
   arrivals spanning at least EKF2_EV_REJ_T, until a fix that arrived after the first of them
   is fused.
 - ``dead_reckoning``: in the air (the filter more than ``IN_AIR_HEIGHT_M`` above the pad)

@@ -79,12 +79,15 @@ class SensorCounts:
     rejected_gate: int = 0  # innovation test ratio > 1
     rejected_nonfinite: int = 0  # NaN or infinite values or stamp
     rejected_late: int = 0  # older than the fusion horizon when it arrived
+    rejected_future: int = 0  # capture-stamped later than its arrival: a clock out of sync
     rejected_invalid: int = 0  # no reading (out of range), or unusable geometry
     dropped_overflow: int = 0  # buffer full: the oldest waiting sample is dropped
     not_used: int = 0  # arrived before alignment, or its aiding bit is off
 
     def total_rejected(self) -> int:
-        return self.rejected_gate + self.rejected_nonfinite + self.rejected_late
+        return (
+            self.rejected_gate + self.rejected_nonfinite + self.rejected_late + self.rejected_future
+        )
 
 
 @dataclass(slots=True)
