@@ -71,9 +71,9 @@ def fly(tmp: Path, controller: str, *extra: str) -> FlyRun:
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, FlyRun]:
-    tmp = tmp_path_factory.mktemp("fly")
-    return {controller: fly(tmp, controller) for controller in ("feso", "ladrc", "pid")}
+def runs(default_fly) -> dict[str, FlyRun]:
+    """The session's default flights (conftest.default_fly), shared with other modules."""
+    return {controller: default_fly(controller) for controller in ("feso", "ladrc", "pid")}
 
 
 @pytest.mark.slow
