@@ -162,9 +162,6 @@ def udp_fly_args(campaign: Campaign, draw: RunDraw, controller: str, gusts: Path
         f"--controller={controller}",
         f"--seed={draw.seed}",
         f"--rate={campaign.rate_hz:g}",
-        # the in-process twin of the row flies the simulator's solution with the draw's
-        # navigation error: so does the SITL row
-        "--nav=ideal",
         *(f"--sim-param={name}={value!r}" for name, value in udp_sim_params(draw).items()),
     ]
 

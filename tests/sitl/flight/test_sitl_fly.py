@@ -28,7 +28,9 @@ FLY_TIMEOUT_S = 240.0  # the ~75 s mission runs at ~5x real time; 4x margin for 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 # The default mission's waypoint legs in S2 track to about a centimetre with FESO (the
 # figure-eight gives 2.8 mm RMSE); take-off and landing transients add more. 5 cm is a bound
-# that only a broken controller or a reference/truth mismatch in time would exceed.
+# that only a broken controller or a reference/truth mismatch in time would exceed. On the
+# onboard estimator (the default) it bounds the control error (estimate against reference):
+# the truth's error adds the estimator's, the visual odometry's drift (test_sitl_navigation).
 FESO_RMSE_BOUND_M = 0.05
 
 
@@ -93,7 +95,9 @@ def test_fly_with_no_arguments_flies_the_default_mission_and_lands(
     assert simulate_keys | extra <= report.keys(), sorted(simulate_keys | extra - report.keys())
     assert report["gust_profile"] == "S2_moderate"
     assert report["diverged"] is False
-    assert 0 < report["rmse_m"] < FESO_RMSE_BOUND_M, report["rmse_m"]
+    assert report["nav"] == "ekf" and report["nav_source"] == "estimator"
+    assert 0 < report["control_rmse_m"] < FESO_RMSE_BOUND_M, report["control_rmse_m"]
+    assert report["rmse_m"] <= report["nav_rmse_m"] + report["control_rmse_m"]
     assert report["max_error_m"] >= report["rmse_m"]
     # the figures cover the flight: the FCU flew a reference for (nearly) the whole mission
     assert report["sim_time_s"] > 40.0, report["sim_time_s"]
@@ -129,7 +133,9 @@ def test_the_uploaded_gust_profile_is_the_wind_the_simulator_blew(
 def test_feso_tracks_the_default_mission_better_than_ladrc_and_pid(
     runs: dict[str, FlyRun],
 ) -> None:
-    rmse = {name: run.report.get("rmse_m") for name, run in runs.items()}
+    # the control error: what the controllers do with the same estimate (the same seed gives
+    # the same sensor draws); the truth's error is dominated by the odometry's drift
+    rmse = {name: run.report.get("control_rmse_m") for name, run in runs.items()}
     for name, run in runs.items():
         assert run.report.get("mission_items_reached") == run.report.get("mission_items_total"), (
             f"{name}: {run.stdout}\n{run.stderr}"
