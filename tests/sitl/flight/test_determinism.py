@@ -4,6 +4,11 @@ What this guards: speed work on the lockstep loop and the in-process runner (fas
 moved off the critical path, batched logging, written-out loops) must not change what is
 computed, and a user who flies a seed must get the flight that seed names.
 
+The cases cover both navigation paths: the in-process flights on the simulator's navigation
+solution (``nav="ideal"``) and one on the FCU's estimator fed by the simulated IMU,
+rangefinder and visual odometry (``mars-sitl simulate --nav ekf``), and the lockstep flight,
+the real FCU process on its default ``--nav ekf`` against the HIL server.
+
 Three checks, each true on any CPU:
 
 1. **Same run, same machine, bit for bit.** Every case below is flown twice in the test and the
@@ -67,6 +72,7 @@ from gcs import commands as gcs_commands
 from gcs.link import GcsLink
 from gcs.mission_client import upload_mission
 from gcs.mission_files import parse_plan
+from gcs.param_client import set_param
 from sim_bridge.common.geodesy import LocalTangentPlane
 from sim_bridge.common.params import with_params
 from sim_bridge.common.state import VehicleState
@@ -93,32 +99,65 @@ ROOT = Path(__file__).resolve().parents[3]
 # MEASURED_SPREAD of the recorded ones (``python tests/sitl/flight/test_determinism.py
 # --compare`` prints the figure; the largest is the FESO figure-eight's rotor command, where
 # the finite-time terms amplify a 16th-digit difference). A real change is far larger: a true
-# mass 1 ppm off moves every case by about 1e-6 within 10 s
+# mass 1 ppm off moves every case by about 1e-6 within 10 s, the estimator's too (1.0e-6)
 # (test_the_tolerance_sees_a_one_ppm_change). The tolerance sits a hundred times above the
 # spread and a hundred times below that change.
 MEASURED_SPREAD = 1e-10
 TOLERANCE = 1e-8
-# The lockstep flight crosses the wire in MAVLink's float32 fields (ODOMETRY, HIL_SENSOR): now
-# and then a 16th-digit difference in the simulator's double state flips the rounding of one
-# of them, a jump of one float32 ulp (about 6e-8 relative) in what the FCU flies on, and the
-# flips add up. Measured with the kernel sets above: 3.3e-4 at most over the 20 s (OpenBLAS
-# Haswell; the first flip at 1.76 s), 2.6e-4 (Sandybridge). So across machines the lockstep
-# flight is held to 5e-3 (5 mm, fifteen times that spread); its strict guards are the
-# bit-exact checks (same run; the recording machine's kernels).
-LOCKSTEP_MEASURED_SPREAD = 3.3e-4
-LOCKSTEP_TOLERANCE = 5e-3
+# The lockstep flight crosses the wire in MAVLink's fields, and the FCU flies it on its own
+# estimator: now and then a 16th-digit difference in the simulator's double state flips the
+# rounding of one of them. A float32 flip (HIL_SENSOR's IMU, the odometry's ODOMETRY, one ulp:
+# about 6e-8 relative) moves the flight little once the estimator has filtered it: one flip
+# injected in an accelerometer sample moved it by 3.9e-8 at most, one in an odometry position
+# by 6.5e-8. But DISTANCE_SENSOR carries whole centimetres: a distance that two machines put on
+# either side of a half centimetre is read 1 cm apart, and one such flip injected in the climb
+# moved the flight by 3.1e-2 (a pitch rate, rad/s, right after it). Such a flip needs the two
+# machines' distances to straddle a rounding boundary, so it is rare, but a machine may meet
+# it; the kernel sets above met none (4.2e-15 at most, OpenBLAS Sandybridge). So across
+# machines the lockstep flight is held to 0.1 (three times the centimetre flip): the
+# cross-machine check of the wire path catches gross changes only (a true mass 1 % off moves
+# this flight by 0.17 and fails it, 0.1 % off by 0.048 and passes, 1 ppm off by 4.2e-6); a
+# change to what the estimator computes is caught across machines by the in-process
+# estimator case, held to TOLERANCE (test_the_tolerance_sees_a_one_ppm_change), and the
+# lockstep flight's strict guards are the bit-exact checks (same run; the recording machine's
+# kernels).
+LOCKSTEP_MEASURED_SPREAD = 3.1e-2  # one centimetre flip of the rangefinder, injected
+LOCKSTEP_TOLERANCE = 0.1
 
-# (name, controller, trajectory, gusts, seconds, seed, robust)
+# (name, controller, trajectory, gusts, seconds, seed, robust, nav): "ideal" flies on the
+# simulator's navigation solution, "ekf" on the FCU's estimator fed by the simulator's IMU,
+# rangefinder and visual odometry at their SIM_* defaults (``mars-sitl simulate --nav ekf``)
 IN_PROCESS_CASES = [
-    *((f"{c}_figure8_S2", c, "figure8", "S2_moderate", 10.0, 5, False) for c in CONTROLLERS),
-    ("feso_figure8_S3_robust", "feso", "figure8", "S3_severe", 10.0, 9, True),
-    ("ladrc_jezero_S1", "ladrc", "jezero_survey", "S1_light", 10.0, 2, False),
+    *(
+        (f"{c}_figure8_S2", c, "figure8", "S2_moderate", 10.0, 5, False, "ideal")
+        for c in CONTROLLERS
+    ),
+    ("feso_figure8_S3_robust", "feso", "figure8", "S3_severe", 10.0, 9, True, "ideal"),
+    ("ladrc_jezero_S1", "ladrc", "jezero_survey", "S1_light", 10.0, 2, False, "ideal"),
+    ("feso_figure8_S2_ekf", "feso", "figure8", "S2_moderate", 10.0, 5, False, "ekf"),
 ]
 LOCKSTEP_NAME = "lockstep_feso_mission_S2"
 LOCKSTEP_SEED = 4
 LOCKSTEP_GUSTS = "S2_moderate"
-LOCKSTEP_START_STEP = 400  # MISSION_START between step 400 and 401 (1 s on the ground)
-LOCKSTEP_STEPS = 8000  # 20 s: take-off, one waypoint and most of the way back
+# The FCU flies on its own estimator (``python -m fcu`` defaults to ``--nav ekf``), fed by the
+# simulator's IMU, rangefinder and visual odometry; it is ready to arm once it has levelled
+# and settled on the pad (EKF2_ALIGN_T + fcu.estimation.onboard.SETTLE_S, 2 s of simulated
+# time), so the mission starts after about 3 s on the ground, at a step fixed in advance (a
+# start that waited for the ready report would start at a step the wall clock picks). The step
+# is off the 10 Hz grid of the FCU's navigation check: a start on it (step 1200) lands at once
+# on a false "IMU lost", the estimator's last IMU stamp being the end of its hold on the pad
+# (a known FCU fault, to be fixed there; this flight is about determinism, not about it).
+LOCKSTEP_START_STEP = 1210  # MISSION_START between step 1210 and 1211 (3.025 s on the ground)
+LOCKSTEP_STEPS = 8810  # 19 s after the start: take-off, one waypoint and most of the way back
+# Wall time the simulator waits for an answer before it counts a stall (SIM_STALL_MS): a stall
+# re-sends the step and the FCU counts it in its health, so on a loaded machine the default
+# 1 s would fail the flight for a reason that is not the code's
+LOCKSTEP_STALL_MS = 20_000
+# and the FCU's wall-clock watches: FS_SIM_TIMEOUT, the silence after which it reports the
+# simulator lost and refuses to arm (0.5 s by default), and FS_GCS_TIMEOUT, the heartbeat
+# loss after which it flies home (5 s); the ground station here heartbeats between chunks, so
+# a chunk slowed down by a loaded machine would fly RTL, a flight the wall clock chose
+LOCKSTEP_WATCHES = {"FS_SIM_TIMEOUT": 30.0, "FS_GCS_TIMEOUT": 120.0}
 
 
 class FlightDigest:
@@ -165,6 +204,7 @@ def in_process_digest(
     seconds: float,
     seed: int,
     robust: bool,
+    nav: str,
     mass_scale: float = 1.0,
 ) -> FlightDigest:
     digest = FlightDigest()
@@ -190,6 +230,7 @@ def in_process_digest(
         seed=seed,
         robust=robust,
         mass_scale=mass_scale,
+        nav=nav,
     )
     simulate(config, on_step=on_step)
     return digest
@@ -226,7 +267,9 @@ def lockstep_digest(log_path: Path) -> FlightDigest:
         text=True,
     )
     gcs = GcsLink(f"udpin:127.0.0.1:{ports.gcs_remote}", target_system=1)
-    sim_params = with_params(SimParams(), {SEED_PARAM: LOCKSTEP_SEED})
+    sim_params = with_params(
+        SimParams(), {SEED_PARAM: LOCKSTEP_SEED, "SIM_STALL_MS": LOCKSTEP_STALL_MS}
+    )
     core = SimCore(
         VehicleParams(),
         sim_params,
@@ -241,10 +284,16 @@ def lockstep_digest(log_path: Path) -> FlightDigest:
     server.truth_rows = []
     server.send_truth = True
     try:
-        gcs.wait_vehicle(20.0)
+        gcs.wait_vehicle(60.0)  # the FCU process imports numpy and scipy: slow on a busy CPU
+        # the simulator pauses between the chunks below and while the ground station waits
+        # for the pre-arm checks: the FCU must not take the pause for a lost simulator
+        for name, value in LOCKSTEP_WATCHES.items():
+            set_param(gcs, name, value)
         upload_mission(gcs, _mission_items())
-        stop_at = _give_up_after(60.0)
-        server.run(stop_at, max_steps=LOCKSTEP_START_STEP)
+        stop_at = _give_up_after(120.0)
+        for chunk_end in (*range(400, LOCKSTEP_START_STEP, 400), LOCKSTEP_START_STEP):
+            server.run(stop_at, max_steps=chunk_end)
+            gcs.receive(0.0)  # heartbeats
         ack = gcs_commands.start_mission(gcs)
         assert ack.result == 0, f"MISSION_START refused: {ack}"
         for chunk_end in range(LOCKSTEP_START_STEP + 400, LOCKSTEP_STEPS + 1, 400):
@@ -343,13 +392,16 @@ def test_lockstep_flight_is_reproducible(tmp_path: Path) -> None:
     assert_matches_reference(LOCKSTEP_NAME, first, LOCKSTEP_TOLERANCE)
 
 
-def test_the_tolerance_sees_a_one_ppm_change() -> None:
+ONE_PPM_CASES = ["feso_figure8_S2", "feso_figure8_S2_ekf"]
+
+
+@pytest.mark.parametrize("name", ONE_PPM_CASES)
+def test_the_tolerance_sees_a_one_ppm_change(name: str) -> None:
     """A change to what is computed, however small, is outside the cross-machine tolerance:
-    the FESO figure-eight with the true mass 1 ppm heavier than the nominal one."""
-    name, controller, trajectory, gusts, seconds, seed, robust = IN_PROCESS_CASES[0]
-    changed = in_process_digest(
-        controller, trajectory, gusts, seconds, seed, robust, mass_scale=1.0 + 1e-6
-    )
+    the FESO figure-eight, on the ideal navigation and on the estimator, with the true mass
+    1 ppm heavier than the nominal one."""
+    _, *args = next(case for case in IN_PROCESS_CASES if case[0] == name)
+    changed = in_process_digest(*args, mass_scale=1.0 + 1e-6)
     deviation, _, _ = largest_deviation(changed, reference()["flights"][name])  # type: ignore[index]
     assert deviation > 10 * TOLERANCE, (
         f"a 1 ppm mass change moved {name} by only {deviation:.3g} (scaled), within"
