@@ -16,6 +16,7 @@ A campaign file (``"format": "mars-sweep-campaign", "version": 1``)::
        "gust_events": [0, 2], "gust_amp_mps": [2, 7], "gust_length_s": [1.5, 4],
        "mass_scale": [0.95, 1.05], "damping_scale": [0.7, 1.5], "nav_sigma_m": [0, 0.01],
        "nav_white_sigma_m": [0, 0.005]},
+     "nav": "ideal",                     # optional: "ideal" (default) or "ekf"
      "udp_mission": "short_hop"}          # optional: the mission of --transport udp
 
 Draw ``i`` comes from ``numpy.random.default_rng(SeedSequence([seed, i]))`` alone, so it does
@@ -25,12 +26,25 @@ Every refusal is a :class:`CampaignError` whose one sentence names the file and 
 
 ``nav_sigma_m`` is the smooth navigation error per axis (3rd-order Gauss-Markov, corner
 :data:`~sim_bridge.sensors.navigation.ROBUST_BANDWIDTH_RAD_S`), ``nav_white_sigma_m`` white
-position noise per axis on every fix (one fix per step). A key added later is drawn after all
-the others, so a campaign without it draws exactly what it drew before the key existed.
+position noise per axis on every fix (one fix per step): both are the error of the ideal
+navigation path (``"nav": "ideal"``, the default), where the controller flies on the truth plus
+that error.
+
+With ``"nav": "ekf"`` the controller flies on the FCU's estimator fed by the simulator's IMU,
+rangefinder and visual odometry, and the sensor keys (:data:`SENSOR_KEYS`) draw the sensor
+models' ``SIM_*`` values: each key is the :class:`~sim_bridge.sim_params.SimParams` field of
+its row (``vio_vel_sigma_mps`` is SIM_VIO_VEL ...), its default and allowed interval are the
+row's, and a key not given flies at the row's default. ``nav_sigma_m`` and
+``nav_white_sigma_m`` are refused with ``ekf`` (the estimator's error is what the sensors
+make of it) and the sensor keys without it (the ideal path reads no sensor model).
+
+A key added later is drawn after all the others, so a campaign without it draws exactly what
+it drew before the key existed.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
@@ -42,10 +56,12 @@ from typing import Any
 import numpy as np
 
 from fcu.control.controllers import CONTROLLERS
+from fcu.estimation.onboard import NAV_SOURCES
 from fcu.guidance.reference import Trajectory
+from sim_bridge.common.params import param_specs
 from sim_bridge.common.strict_json import DuplicateKeyError, unique_keys
 from sim_bridge.environment.gust_profile import GustEvent, GustProfile, steady_wind_profile
-from sim_bridge.sim_params import SEED_MAX
+from sim_bridge.sim_params import SEED_MAX, SimParams
 from sitl.simulation import SimulationConfig
 from sitl.trajectory_files import FIGURE_EIGHT_NAME, TrajectoryError, resolve_trajectory
 
@@ -70,6 +86,30 @@ RANGE_KEYS: dict[str, tuple[float, float, float, bool]] = {
     "nav_sigma_m": (0.0, 0.0, 1.0, False),
     "nav_white_sigma_m": (0.0, 0.0, 1.0, False),
 }
+# the sensor models' SIM_* rows a campaign flown on the estimator draws, in draw order, by
+# their SimParams field: visual odometry white noise and drift, rangefinder noise, IMU white
+# noise, turn-on bias and bias random walk
+SENSOR_KEYS = (
+    "vio_pos_sigma_m",  # SIM_VIO_POS
+    "vio_vel_sigma_mps",  # SIM_VIO_VEL
+    "vio_pos_walk",  # SIM_VIO_PRW
+    "vio_yaw_walk",  # SIM_VIO_YRW
+    "range_noise_m",  # SIM_RNG_NOISE
+    "accel_noise_mps2",  # SIM_ACC_RND
+    "gyro_noise_rad_s",  # SIM_GYR_RND
+    "accel_bias_mps2",  # SIM_ACC_BIAS
+    "accel_bias_walk",  # SIM_ACC_BRW
+    "gyro_bias_rad_s",  # SIM_GYR_BIAS
+    "gyro_bias_walk",  # SIM_GYR_BRW
+)
+SENSOR_SPECS = {
+    key: next(spec for spec in param_specs(SimParams) if spec.field == key) for key in SENSOR_KEYS
+}
+RANGE_KEYS.update(
+    {key: (spec.default, spec.minimum, spec.maximum, False) for key, spec in SENSOR_SPECS.items()}
+)
+DEFAULT_SENSORS = tuple((key, float(spec.default)) for key, spec in SENSOR_SPECS.items())
+IDEAL_NAV_KEYS = ("nav_sigma_m", "nav_white_sigma_m")  # the ideal path's error: not with ekf
 TOP_KEYS = {
     "format",
     "name",
@@ -83,6 +123,7 @@ TOP_KEYS = {
     "seed",
     "ranges",
     "udp_mission",
+    "nav",
 }
 REQUIRED_KEYS = ("format", "version", "trajectory", "controllers", "draws", "seed")
 
@@ -114,6 +155,7 @@ class Campaign:
     ranges: dict[str, Span]
     udp_mission: str | None
     source: str
+    nav: str = "ideal"  # what the controller flies on: fcu.estimation.onboard.NAV_SOURCES
 
     @property
     def runs(self) -> int:
@@ -144,6 +186,9 @@ class RunDraw:
     nav_sigma_m: float  # smooth navigation error per axis
     gusts: tuple[GustDraw, ...]
     nav_white_sigma_m: float = 0.0  # white position noise per axis and fix
+    # the sensor models' values (SENSOR_KEYS order, field and value; the rows' defaults when
+    # the campaign does not draw them)
+    sensors: tuple[tuple[str, float], ...] = DEFAULT_SENSORS
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -151,7 +196,17 @@ class RunDraw:
     @classmethod
     def from_dict(cls, obj: dict[str, Any]) -> RunDraw:
         gusts = tuple(GustDraw(**g) for g in obj["gusts"])
-        return cls(**{**obj, "gusts": gusts})
+        sensors = tuple((str(k), float(v)) for k, v in obj.get("sensors", DEFAULT_SENSORS))
+        return cls(**{**obj, "gusts": gusts, "sensors": sensors})
+
+    @property
+    def sensor_values(self) -> dict[str, float]:
+        """The sensor models' drawn values by SimParams field."""
+        return dict(self.sensors)
+
+    def sensor_params(self) -> SimParams:
+        """The simulator's parameters with the drawn sensor values, the rest at defaults."""
+        return dataclasses.replace(SimParams(), **self.sensor_values)
 
 
 def run_id(index: int, controller: str) -> str:
@@ -190,7 +245,8 @@ def draw_run(campaign: Campaign, index: int) -> RunDraw:
                 length_s=length,
             )
         )
-    nav_white = uniform("nav_white_sigma_m")  # drawn last: older keys draw as they always did
+    nav_white = uniform("nav_white_sigma_m")  # drawn after: older keys draw as they always did
+    sensors = tuple((key, uniform(key)) for key in SENSOR_KEYS)  # and these after it
     return RunDraw(
         index,
         seed,
@@ -202,6 +258,7 @@ def draw_run(campaign: Campaign, index: int) -> RunDraw:
         nav,
         tuple(gusts),
         nav_white_sigma_m=nav_white,
+        sensors=sensors,
     )
 
 
@@ -234,7 +291,8 @@ def gust_profile(draw: RunDraw) -> GustProfile:
 
 
 def flight_config(campaign: Campaign, draw: RunDraw, controller: str) -> SimulationConfig:
-    """The in-process flight of ``draw`` with ``controller`` (sweep task and re-fly alike)."""
+    """The in-process flight of ``draw`` with ``controller`` (sweep task and re-fly alike): on
+    the estimator, the sensor models fly the draw's values."""
     return SimulationConfig(
         controller=controller,
         trajectory=cached_trajectory(campaign.trajectory),
@@ -247,6 +305,8 @@ def flight_config(campaign: Campaign, draw: RunDraw, controller: str) -> Simulat
         damping_scale=draw.damping_scale,
         nav_sigma_m=draw.nav_sigma_m,
         nav_pos_noise_sigma_m=draw.nav_white_sigma_m,
+        nav=campaign.nav,
+        sensors=draw.sensor_params() if campaign.nav == "ekf" else None,
     )
 
 
@@ -334,6 +394,11 @@ def parse_campaign(text: str, name: str, base_dir: Path | None = None) -> Campai
     resolved["trajectory"] = trajectory
     if udp_mission is not None:
         resolved["udp_mission"] = udp_mission
+    nav = obj.get("nav", "ideal")
+    if nav not in NAV_SOURCES:
+        raise fail("nav", f"must be one of {', '.join(NAV_SOURCES)}, got {json.dumps(nav)}")
+    ranges = _ranges(obj.get("ranges", {}), fail)
+    _check_nav_keys(nav, ranges, fail)
     return Campaign(
         name=title,
         description=_text(obj.get("description", ""), "description", fail),
@@ -347,10 +412,31 @@ def parse_campaign(text: str, name: str, base_dir: Path | None = None) -> Campai
         controllers=_controllers(obj["controllers"], fail),
         draws=int(_number(obj["draws"], "draws", fail, low=1, high=MAX_DRAWS, whole=True)),
         seed=int(_number(obj["seed"], "seed", fail, low=0, high=SEED_MAX, whole=True)),
-        ranges=_ranges(obj.get("ranges", {}), fail),
+        ranges=ranges,
         udp_mission=udp_mission,
         source=json.dumps(resolved, indent=1) + "\n",
+        nav=nav,
     )
+
+
+def _check_nav_keys(nav: str, ranges: dict[str, Span], fail: Any) -> None:
+    """The ideal path's error keys only with ``ideal``, the sensor keys only with ``ekf``."""
+    if nav == "ekf":
+        for key in IDEAL_NAV_KEYS:
+            if ranges[key] != Span(0.0, 0.0):
+                raise fail(
+                    f"ranges.{key}",
+                    "is the ideal navigation's error, not with nav ekf (the estimator's error"
+                    " comes from the sensor keys)",
+                )
+        return
+    for key in SENSOR_KEYS:
+        default = RANGE_KEYS[key][0]
+        if ranges[key] != Span(default, default):
+            raise fail(
+                f"ranges.{key}",
+                f'draws a sensor model the estimator reads: it needs "nav": "ekf", not {nav}',
+            )
 
 
 def _text(value: Any, key: str, fail: Any) -> str:

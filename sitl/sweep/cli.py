@@ -47,7 +47,7 @@ def add_sweep_parser(sub: argparse._SubParsersAction) -> None:
         "campaign",
         nargs="?",
         default=None,
-        help="campaign JSON file or bundled name (controllers_default_mission)",
+        help="campaign JSON file or bundled name (controllers_default_mission, sensors_ekf)",
     )
     sweep.add_argument(
         "--workers",
@@ -145,7 +145,7 @@ def write_summary(out_dir: Path, campaign: Campaign, rows: list[RunRow]) -> str:
     title = (
         f"Campaign {campaign.name}: {campaign.draws} draws x {len(campaign.controllers)}"
         f" controllers on {Path(campaign.trajectory).name}, {campaign.duration_s:.1f} s at"
-        f" {campaign.rate_hz:g} Hz, campaign seed {campaign.seed}"
+        f" {campaign.rate_hz:g} Hz, campaign seed {campaign.seed}, navigation {campaign.nav}"
     )
     text = format_summary(title, summarize(rows, campaign.controllers))
     try:

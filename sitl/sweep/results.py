@@ -6,8 +6,11 @@ resume. ``DIR/campaign.json`` is the campaign the rows belong to: resuming into 
 holds another campaign's rows is refused rather than mixed. Floats are written with ``repr`` so
 a row read back is the row written, bit for bit.
 
-A rows file written before the ``nav_white_sigma_m`` column existed is still read (the column
-reads 0.0: such a campaign could not draw it) and resumed in its own layout.
+A rows file written before a column existed is still read and resumed in its own layout: the
+``nav_white_sigma_m`` column reads 0.0 and the ``nav`` and sensor columns (added with
+``"nav": "ekf"`` campaigns) read ``ideal`` and the sensor rows' defaults, which is all such a
+campaign could draw; ``nav_rmse_m`` and ``control_rmse_m`` (figures, not draws) read empty,
+and an older layout leaves them out of the rows it appends.
 """
 
 from __future__ import annotations
@@ -23,7 +26,15 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO
 
-from sitl.sweep.campaign import Campaign, CampaignError, RunDraw, parse_campaign, run_id
+from sitl.sweep.campaign import (
+    DEFAULT_SENSORS,
+    SENSOR_KEYS,
+    Campaign,
+    CampaignError,
+    RunDraw,
+    parse_campaign,
+    run_id,
+)
 
 ROWS_NAME = "runs.csv"
 CAMPAIGN_NAME = "campaign.json"
@@ -51,11 +62,26 @@ class RunRow:
     damping_scale: float
     nav_sigma_m: float
     nav_white_sigma_m: float
+    nav: str  # what the controller flew on: ideal or ekf (the campaign's)
+    # the sensor models' SIM_* values (campaign.SENSOR_KEYS, by SimParams field)
+    vio_pos_sigma_m: float
+    vio_vel_sigma_mps: float
+    vio_pos_walk: float
+    vio_yaw_walk: float
+    range_noise_m: float
+    accel_noise_mps2: float
+    gyro_noise_rad_s: float
+    accel_bias_mps2: float
+    accel_bias_walk: float
+    gyro_bias_rad_s: float
+    gyro_bias_walk: float
     transport: str
     status: str  # ok / diverged / failed
     reason: str
     rmse_m: float | None  # None when the flight produced no figure (failed, or diverged)
     max_error_m: float | None
+    nav_rmse_m: float | None  # the navigation flown on against the truth
+    control_rmse_m: float | None  # the reference against the navigation flown on
     sim_time_s: float | None
     wall_time_s: float | None  # not part of the summary table: it depends on the machine
     gusts_json: str  # every drawn gust event: t0_s, amp_mps, toward_deg, length_s
@@ -63,9 +89,15 @@ class RunRow:
 
 
 def run_row(
-    draw: RunDraw, controller: str, transport: str, outcome: dict[str, object], refly: str
+    draw: RunDraw,
+    controller: str,
+    transport: str,
+    outcome: dict[str, object],
+    refly: str,
+    nav: str = "ideal",
 ) -> RunRow:
-    """The row of one finished run: its draw, the task's ``outcome`` dict and the re-fly command."""
+    """The row of one finished run: its draw, the task's ``outcome`` dict, the re-fly command
+    and the campaign's ``nav``."""
     return RunRow(
         run_id=run_id(draw.index, controller),
         index=draw.index,
@@ -80,11 +112,15 @@ def run_row(
         damping_scale=draw.damping_scale,
         nav_sigma_m=draw.nav_sigma_m,
         nav_white_sigma_m=draw.nav_white_sigma_m,
+        nav=nav,
+        **draw.sensor_values,
         transport=transport,
         status=str(outcome["status"]),
         reason=str(outcome.get("reason", "")),
         rmse_m=_figure(outcome.get("rmse_m")),
         max_error_m=_figure(outcome.get("max_error_m")),
+        nav_rmse_m=_figure(outcome.get("nav_rmse_m")),
+        control_rmse_m=_figure(outcome.get("control_rmse_m")),
         sim_time_s=_figure(outcome.get("sim_time_s")),
         wall_time_s=_figure(outcome.get("wall_time_s")),
         gusts_json=json.dumps([dataclasses.asdict(g) for g in draw.gusts]),
@@ -100,10 +136,16 @@ def _figure(value: object) -> float | None:
 
 FIELDS = tuple(f.name for f in dataclasses.fields(RunRow))
 _TYPES = {f.name: f.type for f in dataclasses.fields(RunRow)}
-# the columns added since the first rows files, and the value their rows read as
-_ADDED = {"nav_white_sigma_m": 0.0}
+assert set(SENSOR_KEYS) <= set(FIELDS), "a sensor key without its column"
+# the columns added since the first rows files, and the value their rows read as: the draws'
+# (an older layout cannot hold a row that drew another value) ...
+_ADDED_DRAWS = {"nav_white_sigma_m": 0.0, "nav": "ideal", **dict(DEFAULT_SENSORS)}
+# ... and the figures' (an older layout appends its rows without them)
+_ADDED_FIGURES = {"nav_rmse_m": None, "control_rmse_m": None}
+_ADDED = {**_ADDED_DRAWS, **_ADDED_FIGURES}
+FIELDS_BEFORE_SENSORS = tuple(f for f in FIELDS if f not in set(_ADDED) - {"nav_white_sigma_m"})
 FIELDS_BEFORE_NAV_WHITE = tuple(f for f in FIELDS if f not in _ADDED)
-LAYOUTS = (FIELDS, FIELDS_BEFORE_NAV_WHITE)
+LAYOUTS = (FIELDS, FIELDS_BEFORE_SENSORS, FIELDS_BEFORE_NAV_WHITE)
 
 
 def _cell(value: object) -> str:
@@ -116,7 +158,9 @@ def _cell(value: object) -> str:
 
 def row_line(row: RunRow, fields: tuple[str, ...] = FIELDS) -> str:
     """The CSV line of ``row`` (with its newline) in the column layout ``fields``."""
-    dropped = [f for f in FIELDS if f not in fields and getattr(row, f) != _ADDED[f]]
+    dropped = [
+        f for f in FIELDS if f not in fields and f in _ADDED_DRAWS and getattr(row, f) != _ADDED[f]
+    ]
     if dropped:  # never silently: an older layout cannot hold what this row drew
         raise ResultsError(f"row {row.run_id}: an older rows file has no column {dropped[0]}")
     buf = io.StringIO()

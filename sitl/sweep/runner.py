@@ -9,9 +9,10 @@ its nanny; a task that keeps killing workers ends as a failed row.
 Transports: ``inprocess`` flies :func:`sitl.simulation.simulate` inside the worker (the fast
 path); ``udp`` runs ``mars-sitl fly`` as real SITL processes on ports picked free on
 127.0.0.1 by the worker, so two workers never collide. Both fly the same experiment: over udp
-the draw's model errors and navigation error are the simulator's parameters at start
-(:func:`udp_sim_params`), so its true plant and navigation error are those of the in-process
-flight (statistically: the two draw their noise from different streams).
+the draw's model errors, navigation error and sensor models are the simulator's parameters at
+start (:func:`udp_sim_params`) and the FCU flies on the campaign's ``nav``, so its true plant,
+navigation and sensors are those of the in-process flight (statistically: the two draw their
+noise from different streams).
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from sim_bridge.sim_params import (
 from sim_bridge.wire.ports import free_udp_ports
 from sitl.simulation import simulate
 from sitl.sweep.campaign import (
+    SENSOR_SPECS,
     Campaign,
     RunDraw,
     draw_run,
@@ -63,6 +65,7 @@ UDP_SIM_PARAMS = (
     ("nav_sigma_m", NAV_SIGMA_PARAM),  # smooth, through the in-process runner's forming filter
     ("nav_white_sigma_m", NAV_WHITE_PARAM),  # white on every step: the in-process fix noise
 )
+FIGURES = ("rmse_m", "max_error_m", "nav_rmse_m", "control_rmse_m")  # of an ok flight
 ROOT = Path(__file__).resolve().parents[2]
 # the workers' sampling profiler (every 10 ms) and GIL monitor cost CPU that the flights need
 # on a small machine; nothing here reads their output
@@ -120,18 +123,17 @@ def fly_task(spec: dict) -> dict:
 
 def fly_in_process(campaign: Campaign, draw: RunDraw, controller: str) -> dict:
     report = simulate(flight_config(campaign, draw, controller))
-    outcome = {
+    outcome: dict[str, object] = {
         "status": "diverged" if report.diverged else "ok",
         "reason": "",
-        "rmse_m": report.rmse_m,
-        "max_error_m": report.max_error_m,
+        **{key: getattr(report, key) for key in FIGURES},
         "sim_time_s": report.sim_time_s,
     }
     if report.diverged:
         outcome["reason"] = (
             f"tracking error reached the divergence bound at {report.sim_time_s:.2f} s"
         )
-        outcome["rmse_m"] = outcome["max_error_m"] = None
+        outcome.update(dict.fromkeys(FIGURES))
     return outcome
 
 
@@ -141,6 +143,7 @@ def udp_sim_params(draw: RunDraw) -> dict[str, float]:
     Only the values that differ from the simulator's defaults (a nominal draw starts the
     simulator as it always did); a smooth navigation error takes the forming filter's corner
     of the in-process runner (:func:`sitl.simulation.simulate`), whatever SIM_NAV_BW's default.
+    The sensor models' values follow (SENSOR_KEYS order), by their SIM_* names.
     """
     defaults = {spec.name: spec.default for spec in param_specs(SimParams)}
     values = {
@@ -150,6 +153,10 @@ def udp_sim_params(draw: RunDraw) -> dict[str, float]:
     }
     if NAV_SIGMA_PARAM in values:
         values[NAV_BANDWIDTH_PARAM] = ROBUST_BANDWIDTH_RAD_S
+    for key, value in draw.sensors:
+        spec = SENSOR_SPECS[key]
+        if value != spec.default:
+            values[spec.name] = value
     return values
 
 
@@ -160,6 +167,7 @@ def udp_fly_args(campaign: Campaign, draw: RunDraw, controller: str, gusts: Path
         *args,
         f"--gusts={gusts}",
         f"--controller={controller}",
+        f"--nav={campaign.nav}",
         f"--seed={draw.seed}",
         f"--rate={campaign.rate_hz:g}",
         *(f"--sim-param={name}={value!r}" for name, value in udp_sim_params(draw).items()),
@@ -215,8 +223,7 @@ def fly_udp(campaign: Campaign, draw: RunDraw, controller: str) -> dict:
     return {
         "status": status,
         "reason": "; ".join(n for n in notes if n),
-        "rmse_m": report.get("rmse_m"),
-        "max_error_m": report.get("max_error_m"),
+        **{key: report.get(key) for key in FIGURES},
         "sim_time_s": report.get("sim_time_s"),
     }
 
@@ -321,6 +328,7 @@ def run_campaign(
                 transport,
                 outcome,
                 _refly(campaign, results, draw, controller, transport),
+                nav=campaign.nav,
             )
             results.append(row)
             if on_row is not None:

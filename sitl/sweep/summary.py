@@ -1,5 +1,9 @@
 """The summary of a campaign: per controller the distribution of RMSE and max error, and plots.
 
+Beside the tracking RMSE (truth against the reference) the table splits it at the navigation
+the controller flew on: its error against the truth (nav RMSE) and the reference against it
+(control RMSE); on the estimator (``"nav": "ekf"``) the first is the estimator's.
+
 Pure figures from the rows (sorted by run id first, so the order in which runs finished does
 not matter), then a text table and a PNG of box plots. The table holds no wall-clock figure:
 the same campaign seed gives the same table on any machine and any number of workers.
@@ -38,7 +42,9 @@ class ControllerSummary:
     failed: int
     rmse: Distribution | None  # None when no run of this controller was ok
     max_error: Distribution | None
-    worst_refly: str  # the command that re-flies the run of the worst RMSE
+    worst_refly: str
+    nav_rmse: Distribution | None = None  # None also when no ok row holds the figure
+    control_rmse: Distribution | None = None  # the command that re-flies the run of the worst RMSE
 
 
 def _distribution(rows: Sequence[RunRow], values: Sequence[float]) -> Distribution:
@@ -61,6 +67,11 @@ def summarize(rows: Sequence[RunRow], controllers: Sequence[str]) -> list[Contro
         rmse = _distribution(ok, [r.rmse_m for r in ok]) if ok else None  # type: ignore[misc]
         max_err = _distribution(ok, [r.max_error_m for r in ok]) if ok else None  # type: ignore[misc]
         worst = next((r for r in ok if rmse is not None and r.run_id == rmse.worst_run_id), None)
+        split = {
+            key: _distribution(have, [getattr(r, key) for r in have]) if have else None
+            for key in ("nav_rmse_m", "control_rmse_m")
+            for have in [[r for r in ok if getattr(r, key) is not None]]
+        }
         out.append(
             ControllerSummary(
                 controller=controller,
@@ -71,6 +82,8 @@ def summarize(rows: Sequence[RunRow], controllers: Sequence[str]) -> list[Contro
                 rmse=rmse,
                 max_error=max_err,
                 worst_refly="" if worst is None else worst.refly,
+                nav_rmse=split["nav_rmse_m"],
+                control_rmse=split["control_rmse_m"],
             )
         )
     return out
@@ -100,6 +113,10 @@ def format_summary(title: str, summaries: Sequence[ControllerSummary]) -> str:
         "max err median mm",
         "max err p95 mm",
         "max err worst mm (run)",
+        "nav RMSE median mm",
+        "nav RMSE p95 mm",
+        "control RMSE median mm",
+        "control RMSE p95 mm",
     ]
     body = [
         [
@@ -110,6 +127,8 @@ def format_summary(title: str, summaries: Sequence[ControllerSummary]) -> str:
             str(s.failed),
             *_mm(s.rmse),
             *_mm(s.max_error),
+            *_mm(s.nav_rmse)[:2],
+            *_mm(s.control_rmse)[:2],
         ]
         for s in summaries
     ]

@@ -21,8 +21,9 @@ from sitl_harness import HOP_PLAN, mars_sitl_command
 from test_sim_ground_params import flown_plant
 
 from sim_bridge.wire.ports import free_udp_ports
+from sitl import simulation
 from sitl.cli import main
-from sitl.sweep.campaign import CampaignError, draw_run, load_campaign, run_id
+from sitl.sweep.campaign import SENSOR_KEYS, CampaignError, draw_run, load_campaign, run_id
 from sitl.sweep.cli import SUMMARY_PLOT, write_summary
 from sitl.sweep.results import ROWS_NAME, ResultsFile, RunRow, parse_rows
 from sitl.sweep.runner import dask_client, fly_task, run_campaign, task_spec
@@ -316,6 +317,75 @@ def test_udp_transport_flies_the_draw_as_real_sitl_with_its_model_errors(
     # the FCU's nominal model commands u1 = g_m x mass scale to carry the lighter vehicle
     assert flown.hover_u1_over_g == pytest.approx(UDP_MASS_SCALE, rel=0.03), flown
     assert flown.white_nav_sigma_m == pytest.approx(UDP_WHITE_M, rel=0.15), flown
+
+
+EKF_DRAWS = 3
+# estimator campaign: the sensor models' rows drawn wide around their defaults
+SENSOR_RANGES = {
+    "vio_pos_sigma_m": [0.01, 0.03],
+    "vio_vel_sigma_mps": [0.01, 0.05],
+    "vio_pos_walk": [0.005, 0.02],
+    "vio_yaw_walk": [0.0005, 0.002],
+    "range_noise_m": [0.01, 0.04],
+    "accel_noise_mps2": [0.025, 0.06],
+    "gyro_noise_rad_s": [0.002, 0.007],
+    "accel_bias_mps2": [0.0, 0.05],
+    "accel_bias_walk": [0.0, 4e-4],
+    "gyro_bias_rad_s": [0.0, 0.052],
+    "gyro_bias_walk": [0.0, 2e-5],
+}
+
+
+def test_sensor_keys_are_drawn_flown_on_the_estimator_and_recorded(
+    client, tmp_path: Path, monkeypatch
+) -> None:
+    """Given an estimator campaign drawing every sensor row, when it runs on the cluster, then
+    each row records the draw's sensor values (within their ranges, different per draw) and
+    the split figures, and re-flying a row in this process builds the sensors from exactly
+    those values and flies the row's figures bit for bit: the worker flew them too."""
+    doc = {**campaign_doc(4), "controllers": ["feso"], "draws": EKF_DRAWS, "nav": "ekf"}
+    doc["ranges"] = {**doc["ranges"], "nav_sigma_m": 0.0, **SENSOR_RANGES}
+    file = write_campaign(tmp_path / "ekf.json", doc)
+    fly(file, tmp_path / "out", client)
+    rows = parse_rows((tmp_path / "out" / ROWS_NAME).read_text(), "rows")
+    assert len(rows) == EKF_DRAWS and all(r.status == "ok" for r in rows), rows
+    campaign = load_campaign(file)
+    for row in rows:
+        assert row.nav == "ekf", row
+        drawn = draw_run(campaign, row.index).sensor_values
+        assert {key: getattr(row, key) for key in SENSOR_KEYS} == drawn, row.run_id
+        for key, (low, high) in SENSOR_RANGES.items():
+            assert low <= getattr(row, key) <= high, (row.run_id, key)
+        # on the estimator the navigation error is the estimator's: not zero, and it splits
+        # the tracking error (the controller follows the estimate, not the truth)
+        assert row.nav_rmse_m is not None and 0.0 < row.nav_rmse_m < 0.5, row
+        assert row.control_rmse_m is not None and 0.0 < row.control_rmse_m < 0.5, row
+    assert len({tuple(getattr(r, k) for k in SENSOR_KEYS) for r in rows}) == EKF_DRAWS
+    table = table_of(tmp_path / "out")
+    assert "navigation ekf" in table and "nav RMSE median mm" in table, table
+
+    built = []
+    real = simulation.InProcessNavigation
+
+    def recording(sim, *args, **kwargs):
+        built.append(sim)
+        return real(sim, *args, **kwargs)
+
+    monkeypatch.setattr(simulation, "InProcessNavigation", recording)
+    row = rows[-1]
+    report = tmp_path / "refly.json"
+    assert main([*row.refly.split()[1:], "--no-log", f"--report={report}"]) == 0
+    (sim,) = built
+    assert {key: getattr(sim, key) for key in SENSOR_KEYS} == {
+        key: getattr(row, key) for key in SENSOR_KEYS
+    }
+    got = json.loads(report.read_text())
+    assert got["nav"] == "ekf"
+    assert (got["rmse_m"], got["nav_rmse_m"], got["control_rmse_m"]) == (
+        row.rmse_m,
+        row.nav_rmse_m,
+        row.control_rmse_m,
+    ), row.run_id
 
 
 def test_diverged_and_crashed_flights_are_rows_with_their_reason(client, tmp_path: Path) -> None:

@@ -1,9 +1,10 @@
 """Campaign draws and what each transport flies them with (pure: no cluster, no process).
 
-The draws of a campaign are pinned: a key added later (``nav_white_sigma_m``) is drawn after
-the others, so a campaign without it draws exactly what it drew before. Over ``udp`` the draw's
-model errors and navigation error become the simulator's parameters, and they mean what the
-in-process runner flies: the same true plant, the same forming filter, the same white noise.
+The draws of a campaign are pinned: a key added later (``nav_white_sigma_m``, the sensor keys)
+is drawn after the others, so a campaign without it draws exactly what it drew before. Over
+``udp`` the draw's model errors, navigation error and sensor models become the simulator's
+parameters, and they mean what the in-process runner flies: the same true plant, the same
+forming filter, the same white noise, the same sensor rows.
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from sitl import simulation
 from sitl.cli import build_parser
 from sitl.sweep.campaign import (
     RANGE_KEYS,
+    SENSOR_KEYS,
+    SENSOR_SPECS,
     CampaignError,
     GustDraw,
     RunDraw,
@@ -36,9 +39,12 @@ from sitl.sweep.campaign import (
 from sitl.sweep.results import (
     FIELDS,
     FIELDS_BEFORE_NAV_WHITE,
+    FIELDS_BEFORE_SENSORS,
     ROWS_NAME,
     ResultsFile,
+    header_line,
     parse_rows,
+    row_line,
     run_row,
 )
 from sitl.sweep.runner import UDP_SIM_PARAMS, udp_fly_args, udp_sim_params
@@ -64,8 +70,8 @@ BUNDLED_DRAW_7 = RunDraw(
 )
 
 
-def campaign_doc(**ranges: object) -> dict:
-    return {
+def campaign_doc(nav: str | None = None, **ranges: object) -> dict:
+    doc = {
         "format": "mars-sweep-campaign",
         "version": 1,
         "name": "unit",
@@ -84,6 +90,29 @@ def campaign_doc(**ranges: object) -> dict:
             **ranges,
         },
     }
+    if nav is not None:
+        doc["nav"] = nav
+    return doc
+
+
+# the sensor ranges of an estimator campaign: each row's default within them
+SENSOR_RANGES = {
+    "vio_pos_sigma_m": [0.01, 0.03],
+    "vio_vel_sigma_mps": [0.01, 0.05],
+    "vio_pos_walk": [0.005, 0.02],
+    "vio_yaw_walk": [0.0005, 0.002],
+    "range_noise_m": [0.01, 0.04],
+    "accel_noise_mps2": [0.025, 0.06],
+    "gyro_noise_rad_s": [0.002, 0.007],
+    "accel_bias_mps2": [0.0, 0.39],
+    "accel_bias_walk": [0.0, 4e-4],
+    "gyro_bias_rad_s": [0.0, 0.052],
+    "gyro_bias_walk": [0.0, 2e-5],
+}
+
+
+def ekf_doc(**ranges: object) -> dict:
+    return campaign_doc("ekf", **{"nav_sigma_m": 0.0, **SENSOR_RANGES, **ranges})
 
 
 def parse(doc: dict):
@@ -180,6 +209,7 @@ def test_a_nominal_draw_starts_the_simulator_as_before() -> None:
         "fly",
         "--gusts=/g.json",
         "--controller=pid",
+        "--nav=ideal",  # fly's own default is the estimator
         f"--seed={DRAW.seed}",
         "--rate=400",
     ]
@@ -217,29 +247,109 @@ def test_rows_carry_the_white_noise_and_read_back_bit_for_bit(tmp_path: Path) ->
     assert row.nav_white_sigma_m == draw.nav_white_sigma_m > 0.0
 
 
-def test_an_older_rows_file_is_read_and_resumed_in_its_own_layout(tmp_path: Path) -> None:
-    """A folder written before the white-noise column: its rows read as 0.0 white noise (its
-    campaign could not draw any), and the rows appended on resume keep its layout."""
+@pytest.mark.parametrize(
+    "layout",
+    [FIELDS_BEFORE_SENSORS, FIELDS_BEFORE_NAV_WHITE],
+    ids=["before_sensors", "before_nav_white"],
+)
+def test_an_older_rows_file_is_read_and_resumed_in_its_own_layout(
+    layout: tuple[str, ...], tmp_path: Path
+) -> None:
+    """A folder written before some columns existed: its rows read as what its campaign could
+    draw (no white noise, ideal navigation, the sensor rows' defaults) and no split figures,
+    and the rows appended on resume keep its layout."""
     campaign = parse(campaign_doc())
     rows = [
         run_row(draw_run(campaign, i), "feso", "inprocess", {"status": "ok"}, "r") for i in (0, 1)
     ]
-    with ResultsFile(tmp_path / "new", campaign) as results:
-        for row in rows:
-            results.append(row)
-    new_text = (tmp_path / "new" / ROWS_NAME).read_text().splitlines(keepends=True)
-    old = tmp_path / "old"
-    old.mkdir()
-    (old / "campaign.json").write_text(campaign.source)
-    drop = FIELDS.index("nav_white_sigma_m")
-    old_lines = [
-        ",".join(c for j, c in enumerate(line.split(",")) if j != drop) for line in new_text
-    ]
-    (old / ROWS_NAME).write_text("".join(old_lines[:2]))  # the header and the first row
-    with ResultsFile(old, campaign) as results:
+    old_text = header_line(layout) + "".join(row_line(row, layout) for row in rows)
+    (tmp_path / "campaign.json").write_text(campaign.source)
+    (tmp_path / ROWS_NAME).write_text("".join(old_text.splitlines(keepends=True)[:2]))
+    with ResultsFile(tmp_path, campaign) as results:
         assert results.rows == rows[:1]
         results.append(rows[1])
-    text = (old / ROWS_NAME).read_text()
-    assert text.splitlines()[0].split(",") == list(FIELDS_BEFORE_NAV_WHITE)
-    assert text == "".join(old_lines)
+    text = (tmp_path / ROWS_NAME).read_text()
+    assert text.splitlines()[0].split(",") == list(layout)
+    assert text == old_text
     assert parse_rows(text, "rows") == rows
+
+
+def test_an_older_layout_refuses_a_row_it_cannot_hold_and_leaves_out_the_split_figures() -> None:
+    campaign = parse(ekf_doc())
+    row = run_row(
+        draw_run(campaign, 0), "feso", "inprocess", {"status": "ok", "nav_rmse_m": 0.01}, "r"
+    )
+    with pytest.raises(ValueError, match="no column vio_pos_sigma_m"):
+        row_line(row, FIELDS_BEFORE_SENSORS)
+    ideal = run_row(
+        draw_run(parse(campaign_doc()), 0),
+        "feso",
+        "inprocess",
+        {"status": "ok", "nav_rmse_m": 0.01},
+        "r",
+    )
+    assert "0.01" not in row_line(ideal, FIELDS_BEFORE_SENSORS)
+
+
+# ---- the sensor models of an estimator campaign ---------------------------------------------
+
+
+def test_the_sensor_keys_are_drawn_after_the_others_within_their_ranges() -> None:
+    """An estimator campaign draws the sensor rows last: every other value is what the same
+    campaign draws without them, each sensor value lies in its range, and draws differ."""
+    plain, drawn = parse(campaign_doc("ekf", nav_sigma_m=0.0)), parse(ekf_doc())
+    seen = []
+    for i in range(10):
+        old, new = draw_run(plain, i), draw_run(drawn, i)
+        assert old.sensors == tuple((key, SENSOR_SPECS[key].default) for key in SENSOR_KEYS)
+        assert dataclasses.replace(new, sensors=old.sensors) == old, i
+        for key, value in new.sensors:
+            low, high = SENSOR_RANGES[key]
+            assert low <= value <= high, (i, key, value)
+        seen.append(new.sensors)
+        assert RunDraw.from_dict(new.to_dict()) == new
+    assert len(set(seen)) == 10
+
+
+def test_the_sensor_keys_fly_as_the_estimators_sensors_in_process_and_over_udp() -> None:
+    campaign = parse(ekf_doc())
+    draw = draw_run(campaign, 2)
+    config = flight_config(campaign, draw, "ladrc")
+    assert config.nav == "ekf" and config.sensors == draw.sensor_params()
+    assert config.sensors is not None
+    for key, value in draw.sensors:
+        assert getattr(config.sensors, key) == value, key
+    assert config.nav_sigma_m == 0.0 and config.nav_pos_noise_sigma_m == 0.0
+    values = udp_sim_params(draw)
+    names = {SENSOR_SPECS[key].name for key in SENSOR_KEYS}
+    assert names <= set(values)
+    sensors = {name: value for name, value in values.items() if name in names}
+    assert with_params(SimParams(), sensors) == config.sensors  # the SIM_* rows, bit for bit
+    args = udp_fly_args(campaign, draw, "ladrc", Path("/g.json"))
+    assert "--nav=ekf" in args
+    parsed = build_parser().parse_args(args)
+    assert parsed.nav == "ekf" and dict(parsed.sim_param) == values
+
+
+def test_every_sensor_key_is_a_simulator_row_with_its_bounds() -> None:
+    rows = {spec.field: spec for spec in param_specs(SimParams)}
+    for key in SENSOR_KEYS:
+        default, low, high, _ = RANGE_KEYS[key]
+        assert (default, low, high) == (rows[key].default, rows[key].minimum, rows[key].maximum)
+
+
+@pytest.mark.parametrize(
+    ("doc", "words"),
+    [
+        (ekf_doc(nav_sigma_m=[0.0, 0.01]), "ranges.nav_sigma_m: is the ideal navigation's error"),
+        (ekf_doc(nav_white_sigma_m=0.001), "ranges.nav_white_sigma_m: is the ideal navigation"),
+        (campaign_doc(range_noise_m=[0.01, 0.04]), "ranges.range_noise_m: draws a sensor model"),
+        (campaign_doc("kalman"), "nav: must be one of ekf, ideal"),
+        (ekf_doc(gyro_bias_rad_s=[0.0, 0.3]), "ranges.gyro_bias_rad_s: must be in [0, 0.2]"),
+    ],
+    ids=["nav_sigma_with_ekf", "white_with_ekf", "sensor_without_ekf", "bad_nav", "out_of_row"],
+)
+def test_a_campaign_mixing_the_navigation_paths_is_refused(doc: dict, words: str) -> None:
+    with pytest.raises(CampaignError) as excinfo:
+        parse(doc)
+    assert "unit.json" in str(excinfo.value) and words in str(excinfo.value), excinfo.value
