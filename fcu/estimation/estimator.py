@@ -119,6 +119,7 @@ class Estimator:
         self._on_pad = True
         self._rest_pos_enu_m: Vec3 | None = None  # at rest on the ground: held here
         self._next_pad_usec = 0
+        self._pad_force_mps2 = self.gravity_mps2
         self._ev_ctrl = int(params.vision_control)
 
     @property
@@ -192,10 +193,10 @@ class Estimator:
             tk, dak, dvk, dtk = buf.popleft()
             ekf.predict(dak, dvk, dtk, tk)
             if self._on_pad and dtk > 0.0:
-                # lifting off: the specific force leaves gravity (the alignment's stillness
-                # test, on the 10 ms mean), so zero velocity is no longer true
+                # lifting off: the specific force leaves its value on the pad (the alignment's
+                # stillness test, on the 10 ms mean), so zero velocity is no longer true
                 f = math.sqrt(dvk[0] ** 2 + dvk[1] ** 2 + dvk[2] ** 2) / dtk
-                if abs(f - self.gravity_mps2) > p.align_accel_tol_mps2:
+                if abs(f - self._pad_force_mps2) > p.align_accel_tol_mps2:
                     self._on_pad = False
             self._fuse_due(tk)
             out.gyro_bias, out.accel_bias = ekf.gyro_bias_flu_rad_s, ekf.accel_bias_flu_mps2
@@ -308,6 +309,7 @@ class Estimator:
         lev = self._alignment.add(t, accel_flu, gyro_flu)
         if lev is None:
             return
+        self._pad_force_mps2 = lev.specific_force_mps2  # what "still" reads on this pad
         q = quat_from_euler_zyx(lev.roll_rad, lev.pitch_rad, self.initial_yaw_rad)
         self.ekf = ErrorStateFilter(
             self.params,
