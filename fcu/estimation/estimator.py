@@ -117,7 +117,7 @@ class Estimator:
         self._waiting: dict[str, list[tuple[int, int, int, object]]] = {"range": [], "vision": []}
         self._seq = 0
         self._on_pad = True
-        self._rest_pos_enu_m: Vec3 | None = None  # at rest on the ground: held here
+        self._at_rest = False  # the caller's rest detector: zero velocity is fused
         self._next_pad_usec = 0
         self._pad_force_mps2 = self.gravity_mps2
         self._ev_ctrl = int(params.vision_control)
@@ -226,14 +226,10 @@ class Estimator:
 
     def set_at_rest(self, at_rest: bool) -> None:
         """The caller's rest detector: while at rest on the ground (after a landing, or
-        spooling up on the pad) zero velocity and the position where the rest began are
-        fused, as on the pad (PX4's zero-velocity update); without aiding near the ground
-        (no odometry below its floor, the rangefinder below its minimum) that is what keeps
-        the estimate from drifting."""
-        if not at_rest:
-            self._rest_pos_enu_m = None
-        elif self._rest_pos_enu_m is None and self.ekf is not None:
-            self._rest_pos_enu_m = self.ekf.pos_enu_m
+        spooling up on the pad) zero velocity is fused (PX4's zero-velocity update); without
+        aiding near the ground (no odometry below its floor, the rangefinder below its
+        minimum) that is what keeps the estimate from drifting."""
+        self._at_rest = bool(at_rest)
 
     def push_range(self, sample: RangeInput, *, capture_stamped: bool = True) -> bool:
         """One rangefinder sample; False when it is not kept for fusion (counted)."""
@@ -330,7 +326,7 @@ class Estimator:
     # ---- fusion on the horizon ----
 
     def _fuse_due(self, t_horizon: int) -> None:
-        resting = self._on_pad or self._rest_pos_enu_m is not None
+        resting = self._on_pad or self._at_rest
         if resting and t_horizon >= self._next_pad_usec:
             self._next_pad_usec = t_horizon + PAD_FUSION_USEC
             self._fuse_pad(t_horizon)
@@ -385,12 +381,16 @@ class Estimator:
             ZERO_VEL_GATE_SD,
             None,
         )
+        if not self._on_pad:
+            # at rest away from the pad (after a landing) only the velocity is known: the
+            # position is where dead reckoning left it, and fusing it as a measurement would
+            # shrink its accuracy below the error it has (PX4's zero-velocity update does not
+            # touch the position either)
+            return
         self._apply(
             t,
             "pad_pos",
-            vector_model(
-                POS, self._rest_pos_enu_m or self.initial_pos_enu_m, ekf.pos_enu_m, var, (0, 1, 2)
-            ),
+            vector_model(POS, self.initial_pos_enu_m, ekf.pos_enu_m, var, (0, 1, 2)),
             ZERO_VEL_GATE_SD,
             None,
         )
