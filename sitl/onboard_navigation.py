@@ -14,16 +14,31 @@ SITL run) and is told the start position and heading, as the FCU is told the pad
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
+from fcu.control.controllers import make_controller
+from fcu.control.mixer import mix
 from fcu.estimation.ekf_params import EkfParams
 from fcu.estimation.onboard import OnboardNavigation
+from fcu.guidance.waypoints import Waypoint, WaypointTrajectory
 from sim_bridge.common.state import Vec3, VehicleState
+from sim_bridge.environment.gust_profile import GustProfile
+from sim_bridge.plant.actuators import ActuatorCommands
+from sim_bridge.plant.vehicle import VehicleParams
 from sim_bridge.sensors.imu import Imu, ImuBias, ImuSample
 from sim_bridge.sensors.rangefinder import Rangefinder
 from sim_bridge.sensors.texture_profile import TextureProfile
 from sim_bridge.sensors.vio import Vio
-from sim_bridge.sim_core import GROUND_ALT_M, USEC_PER_S, rangefinder_params, vio_params
+from sim_bridge.sim_core import (
+    GROUND_ALT_M,
+    USEC_PER_S,
+    Observation,
+    SimCore,
+    rangefinder_params,
+    vio_params,
+)
 from sim_bridge.sim_params import SimParams
 
 PREROLL_MAX_S = 10.0  # the estimator is ready after EKF2_ALIGN_T + SETTLE_S, 2 s by default
@@ -103,3 +118,44 @@ class InProcessNavigation:
         state = onboard.state
         assert state is not None  # ready since the pre-roll
         return state
+
+
+def fly_on_truth(
+    waypoints: Sequence[Waypoint],
+    *,
+    pad_s: float,
+    flight_s: float,
+    seed: int,
+    sim: SimParams | None = None,
+    rate_hz: float = 400.0,
+    speed_max_mps: float = 1.5,
+    accel_max_mps2: float = 1.0,
+) -> tuple[Observation, ...]:
+    """Every step's observation of the simulator core (its IMU, rangefinder and odometry,
+    seeded) for ``pad_s`` on the pad, then ``flight_s`` of FESO flying ``waypoints`` from the
+    pad on the TRUE state: the sensors of a realistic flight, to judge an estimator open loop
+    against the truth (the estimator's tests and benchmark)."""
+    vehicle = VehicleParams()
+    core = SimCore(vehicle, sim or SimParams(), GustProfile(), rate_hz, np.random.default_rng(seed))
+    dt = 1.0 / rate_hz
+    controller = make_controller("feso", vehicle, dt)
+    trajectory = WaypointTrajectory(
+        (Waypoint((0.0, 0.0, GROUND_ALT_M)), *waypoints),
+        speed_max_mps=speed_max_mps,
+        accel_max_mps2=accel_max_mps2,
+    )
+    idle = ActuatorCommands.idle()
+    pad_steps = round(pad_s * rate_hz)
+    observations = []
+    for k in range(pad_steps + round(flight_s * rate_hz)):  # bounded: one step each
+        obs = core.observe()
+        observations.append(obs)
+        if k < pad_steps:
+            core.advance(idle)
+            continue
+        t = (k - pad_steps) * dt
+        out = controller.update(t, obs.truth, trajectory.reference_at(t))
+        core.advance(
+            mix(out.inputs, obs.truth.euler_rad, obs.truth.euler_rate_rad_s, vehicle).commands
+        )
+    return tuple(observations)

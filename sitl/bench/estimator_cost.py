@@ -15,19 +15,16 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import numpy as np
-
 from fcu.control.controllers import make_controller
-from fcu.control.mixer import mix
 from fcu.estimation.ekf_params import EkfParams
 from fcu.estimation.estimator import Estimator
 from fcu.guidance.waypoints import Waypoint, WaypointTrajectory
 from sim_bridge.common.params import with_params
-from sim_bridge.environment.gust_profile import GustProfile
 from sim_bridge.plant.actuators import ActuatorCommands
 from sim_bridge.plant.vehicle import VehicleParams
-from sim_bridge.sim_core import GROUND_ALT_M, Observation, SimCore
+from sim_bridge.sim_core import GROUND_ALT_M, Observation
 from sim_bridge.sim_params import SimParams
+from sitl.onboard_navigation import fly_on_truth
 
 RATE_HZ = 400.0
 PAD_S = 2.0  # on the pad before the take-off: the estimator levels in EKF2_ALIGN_T = 1 s
@@ -76,31 +73,15 @@ def _trajectory() -> WaypointTrajectory:
 
 def record_flight(seed: int = SEED, flight_s: float = FLIGHT_S) -> RecordedFlight:
     """Every step's observation: PAD_S on the pad, then the waypoint flight."""
-    vehicle = VehicleParams()
-    core = SimCore(
-        vehicle,
-        with_params(SimParams(), SENSOR_PARAMS),
-        GustProfile(),
-        RATE_HZ,
-        np.random.default_rng(seed),
+    observations = fly_on_truth(
+        WAYPOINTS,
+        pad_s=PAD_S,
+        flight_s=flight_s,
+        seed=seed,
+        sim=with_params(SimParams(), SENSOR_PARAMS),
+        rate_hz=RATE_HZ,
     )
-    dt = 1.0 / RATE_HZ
-    controller = make_controller("feso", vehicle, dt)
-    trajectory = _trajectory()
-    pad_steps, flight_steps = round(PAD_S * RATE_HZ), round(flight_s * RATE_HZ)
-    observations = []
-    for k in range(pad_steps + flight_steps):  # bounded: one step per iteration
-        obs = core.observe()
-        observations.append(obs)
-        if k < pad_steps:
-            core.advance(IDLE)
-            continue
-        t = (k - pad_steps) * dt
-        out = controller.update(t, obs.truth, trajectory.reference_at(t))
-        core.advance(
-            mix(out.inputs, obs.truth.euler_rad, obs.truth.euler_rate_rad_s, vehicle).commands
-        )
-    return RecordedFlight(tuple(observations), pad_steps)
+    return RecordedFlight(observations, round(PAD_S * RATE_HZ))
 
 
 def estimator_pass_s(flight: RecordedFlight) -> float:

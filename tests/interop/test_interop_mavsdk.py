@@ -15,6 +15,7 @@ value it saw.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import shutil
@@ -180,8 +181,10 @@ def sitl() -> Iterator[Sitl]:
         yield running
 
 
-@pytest.fixture(scope="module")
-def drone(sitl: Sitl) -> Iterator[Drone]:
+@contextlib.contextmanager
+def drone_session(sitl: Sitl) -> Iterator[Drone]:
+    """MAVSDK connected to ``sitl``'s API link, its plugins, STATUSTEXT and landed-state
+    subscriptions; destroyed on exit."""
     core = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
         url = f"udpin://127.0.0.1:{sitl.ports.api_remote}"
@@ -213,6 +216,12 @@ def drone(sitl: Sitl) -> Iterator[Drone]:
         yield session
     finally:
         core.destroy()
+
+
+@pytest.fixture(scope="module")
+def drone(sitl: Sitl) -> Iterator[Drone]:
+    with drone_session(sitl) as session:
+        yield session
 
 
 @pytest.fixture

@@ -14,16 +14,10 @@ import time
 from collections.abc import Iterator
 
 import pytest
-from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
-from mavsdk.plugins.action import Action
 from mavsdk.plugins.failure import Failure, FailureType, FailureUnit
-from mavsdk.plugins.ftp import Ftp
-from mavsdk.plugins.mission import Mission
-from mavsdk.plugins.mission_raw import MissionRaw
-from mavsdk.plugins.param import Param
-from mavsdk.plugins.telemetry import FlightMode, Telemetry
+from mavsdk.plugins.telemetry import FlightMode
 from sitl_harness import Sitl, running_sitl
-from test_interop_mavsdk import DISCOVERY_TIMEOUT_S, FLIGHT_TIMEOUT_S, TELEMETRY_TIMEOUT_S, Drone
+from test_interop_mavsdk import FLIGHT_TIMEOUT_S, TELEMETRY_TIMEOUT_S, Drone, drone_session
 from truth_log import TruthTrack, first_text, statustexts
 
 from fcu.estimation.ekf_params import EkfParams
@@ -46,31 +40,8 @@ def logged(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Sitl]:
 
 @pytest.fixture(scope="module")
 def drone(logged: Sitl) -> Iterator[Drone]:
-    core = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    try:
-        url = f"udpin://127.0.0.1:{logged.ports.api_remote}"
-        result = core.add_any_connection(url)
-        assert result == ConnectionResult.SUCCESS, f"add_any_connection({url}): {result!r}"
-        system = core.first_autopilot(DISCOVERY_TIMEOUT_S)
-        assert system is not None, f"MAVSDK found no autopilot on {url}: {logged.lines[-4:]}"
-        session = Drone(
-            logged,
-            core,
-            system,
-            Telemetry(system),
-            Action(system),
-            MissionRaw(system),
-            Mission(system),
-            Param(system),
-            Ftp(system),
-        )
-        session.telemetry.subscribe_status_text(session.on_text)
-        session.telemetry.subscribe_landed_state(session.on_landed_state)
-        # at --speed max a landing lasts a second or two of wall time: 10 Hz landed state
-        session.call("landed-state rate 10 Hz", session.telemetry.set_rate_landed_state, 10.0)
+    with drone_session(logged) as session:
         yield session
-    finally:
-        core.destroy()
 
 
 def test_health_reports_local_position_ok_once_the_estimator_is_ready(drone: Drone) -> None:

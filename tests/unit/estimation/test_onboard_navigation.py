@@ -11,16 +11,13 @@ import functools
 
 import numpy as np
 
-from fcu.control.controllers import make_controller
-from fcu.control.mixer import mix
 from fcu.estimation.ekf_params import EkfParams
 from fcu.estimation.onboard import SETTLE_S, OnboardNavigation
-from fcu.guidance.waypoints import Waypoint, WaypointTrajectory
-from sim_bridge.environment.gust_profile import GustProfile
+from fcu.guidance.waypoints import Waypoint
 from sim_bridge.plant.actuators import ActuatorCommands
 from sim_bridge.plant.vehicle import VehicleParams
-from sim_bridge.sim_core import GROUND_ALT_M, Observation, SimCore
-from sim_bridge.sim_params import SimParams
+from sim_bridge.sim_core import GROUND_ALT_M, Observation
+from sitl.onboard_navigation import fly_on_truth
 
 RATE_HZ = 400.0
 IDLE = ActuatorCommands(0.0, 0.0, 0.0, 0.0)
@@ -34,27 +31,9 @@ HOP = (  # up to 3 m, 2 m east, down onto the ground and rest there
 @functools.lru_cache(maxsize=3)
 def hop(pad_s: float, seed: int = 3, flight_s: float = 28.0) -> tuple[Observation, ...]:
     """Every step's observation: ``pad_s`` on the pad, then the hop."""
-    vehicle = VehicleParams()
-    core = SimCore(vehicle, SimParams(), GustProfile(), RATE_HZ, np.random.default_rng(seed))
-    dt = 1.0 / RATE_HZ
-    controller = make_controller("feso", vehicle, dt)
-    trajectory = WaypointTrajectory(
-        (Waypoint((0.0, 0.0, GROUND_ALT_M)), *HOP), speed_max_mps=1.0, accel_max_mps2=1.0
+    return fly_on_truth(
+        HOP, pad_s=pad_s, flight_s=flight_s, seed=seed, rate_hz=RATE_HZ, speed_max_mps=1.0
     )
-    pad_steps = round(pad_s * RATE_HZ)
-    observations = []
-    for k in range(pad_steps + round(flight_s * RATE_HZ)):  # bounded: one step each
-        obs = core.observe()
-        observations.append(obs)
-        if k < pad_steps:
-            core.advance(IDLE)
-            continue
-        t = (k - pad_steps) * dt
-        out = controller.update(t, obs.truth, trajectory.reference_at(t))
-        core.advance(
-            mix(out.inputs, obs.truth.euler_rad, obs.truth.euler_rate_rad_s, vehicle).commands
-        )
-    return tuple(observations)
 
 
 def fly(observations: tuple[Observation, ...], pad_s: float) -> tuple[OnboardNavigation, list]:

@@ -14,40 +14,21 @@ import time
 from collections.abc import Callable
 
 import pytest
+from fcu_loopback import loopback_link
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.fcu_node import FcuLinks, FcuNode
-from fcu.fcu_params import FcuParams
+from fcu.fcu_node import FcuNode
 from fcu.health.failure_injection import FailureInjector, FailureType, FailureUnit, failure_rng
 from fcu.services.commands import inject_failure
-from sim_bridge.common.geodesy import LocalTangentPlane
-from sim_bridge.wire.link import LOOPBACK, UdpLink, bind_udp
+from sim_bridge.wire.link import LOOPBACK, UdpLink
 
 DEADLINE_S = 2.0  # loopback answers in microseconds: reached only when something is broken
 INJECT = mavlink2.MAV_CMD_INJECT_FAILURE
 
 
-def _link(name: str, remote: tuple[str, int] | None = None, system: int = 1) -> UdpLink:
-    sock = bind_udp(LOOPBACK, 0, name)
-    component = 1 if system == 1 else 190
-    return UdpLink(name, sock, remote=remote, source_system=system, source_component=component)
-
-
-@pytest.fixture
-def node():
-    links = FcuLinks(_link("hil"), _link("gcs"), _link("api"))
-    try:
-        yield FcuNode(
-            links, system_id=1, rate_hz=400.0, fcu_params=FcuParams(), ltp=LocalTangentPlane()
-        )
-    finally:
-        for link in links.all():
-            link.close()
-
-
 @pytest.fixture
 def ground(node: FcuNode):
-    link = _link("ground", (LOOPBACK, node.links.gcs.local_port), system=255)
+    link = loopback_link("ground", (LOOPBACK, node.links.gcs.local_port), system=255)
     try:
         yield link
     finally:

@@ -11,10 +11,10 @@ import time
 from collections import Counter
 
 import pytest
+from fcu_loopback import loopback_link
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.fcu_node import FcuLinks, FcuNode
-from fcu.fcu_params import FcuParams
+from fcu.fcu_node import FcuNode
 from fcu.services.base import Registry
 from fcu.services.commands import CommandService
 from fcu.services.failsafes import FailsafeService
@@ -23,8 +23,7 @@ from fcu.services.missions import MissionService
 from fcu.services.parameters import ParameterService
 from fcu.services.signing import SigningService
 from fcu.services.telemetry import TelemetryService
-from sim_bridge.common.geodesy import LocalTangentPlane
-from sim_bridge.wire.link import LOOPBACK, UdpLink, bind_udp
+from sim_bridge.wire.link import LOOPBACK, UdpLink
 
 DEADLINE_S = 2.0  # loopback delivers in microseconds: reached only when something is broken
 # What the FCU handled before its protocols became services, and who handles it now.
@@ -45,24 +44,6 @@ HANDLED = {
     "PARAM_SET": ParameterService,
     "SETUP_SIGNING": SigningService,
 }
-
-
-def _link(name: str, remote: tuple[str, int] | None = None, system: int = 1) -> UdpLink:
-    sock = bind_udp(LOOPBACK, 0, name)
-    component = 1 if system == 1 else 190
-    return UdpLink(name, sock, remote=remote, source_system=system, source_component=component)
-
-
-@pytest.fixture
-def node():
-    links = FcuLinks(_link("hil"), _link("gcs"), _link("api"))
-    try:
-        yield FcuNode(
-            links, system_id=1, rate_hz=400.0, fcu_params=FcuParams(), ltp=LocalTangentPlane()
-        )
-    finally:
-        for link in links.all():
-            link.close()
 
 
 def test_every_message_handled_before_is_claimed_by_exactly_one_service(node: FcuNode) -> None:
@@ -125,7 +106,7 @@ def test_a_new_service_plugs_in_without_touching_the_node(node: FcuNode) -> None
     addressed to another vehicle is not handed to it."""
     probe = _Probe(frozenset({"SET_POSITION_TARGET_LOCAL_NED"}))
     node.register(probe)
-    ground = _link("ground", (LOOPBACK, node.links.gcs.local_port), system=255)
+    ground = loopback_link("ground", (LOOPBACK, node.links.gcs.local_port), system=255)
     try:
         ground.send(_setpoint(target_system=7))  # not ours
         ground.send(_setpoint(target_system=1))
