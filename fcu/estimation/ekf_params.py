@@ -147,14 +147,19 @@ class EkfParams:
     # turned by the heading drift (1.5 cm/s at 1.5 m/s and 10 mrad), which the filter models
     # only through its heading state, and at 3 cm/s the reported position accuracy covered the
     # true error 80 % of the time on a flight with the IMU's turn-on biases (seed 11 of
-    # tests/unit/estimation/test_estimator_flight.py), not 95 %
+    # tests/unit/estimation/test_estimator_flight.py), not 95 %. The position's 2 cm gets a
+    # margin to 3 cm for a capture stamp off by a frame (Ingenuity's flight 6: 33 ms, 13 cm at
+    # 4 m/s), which at 2 cm the 5-sigma gate refuses, so that the vehicle gave up its vision
+    # over a slip it can fly through; 4 cm and more inflate the filter's accuracy past its
+    # error (93-95 % coverage on seed 11), and the control error is the same (6.9 mm, S2)
     vision_pos_noise_m: float = param(
-        0.02,
+        0.03,
         name="EKF2_EVP_NOISE",
         minimum=0.01,
         maximum=10.0,
         unit="m",
-        description="vision position noise (SIM_VIO_POS; the message's variance above it, mode 0)",
+        description="vision position noise (SIM_VIO_POS and a frame of stamp error; the"
+        " message's variance above it, mode 0)",
     )
     vision_vel_noise_mps: float = param(
         0.05,

@@ -286,7 +286,11 @@ def _live_children(sitl: Sitl) -> list[int]:
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Flight]:
     log_dir = tmp_path_factory.mktemp("hostile_log")
-    with running_sitl(speed=SPEED, log_dir=log_dir) as sitl:
+    # the simulator's navigation solution (--nav ideal): the attacks are on the MAVLink
+    # links, and the tracking bound below is the controller's, which on the estimator would
+    # also carry the dead-reckoned climb through the odometry's first metre (up to ~0.2 m);
+    # bad sensor data reaching the estimator is the failure-injection tests' subject
+    with running_sitl(speed=SPEED, log_dir=log_dir, extra=("--nav=ideal",)) as sitl:
         gs = GroundStation(sitl)
         attacker = Attacker()
         mission = load_mission_file(DEFAULT_MISSION_PATH)

@@ -225,7 +225,7 @@ def test_estimator_status_at_5_hz_in_flight_and_arming_refused_until_ready() -> 
         gcs = GroundStation(sitl)
         try:
             gcs.wait_heartbeat()
-            ack = gcs.command(ARM, 1)
+            ack = gcs.command(ARM, 1, when_armable=False)  # at once, as a hasty script would
             early_s = sim_time_s(gcs)
             assert ack.result == mavlink2.MAV_RESULT_DENIED, (
                 f"arm at sim {early_s:.2f} s was answered {ack.result}; the estimator needs"
