@@ -511,12 +511,13 @@ class FcuNode:
 
     def _estimate_step(self, onboard: OnboardNavigation, msg: mavlink2.MAVLink_message) -> None:
         """The step's IMU sample (through any injected failure) into the estimator, and its
-        accelerometer to the controller; the estimator's current state is what flies."""
+        accelerometer less the estimated bias to the controller; the estimator's current
+        state is what flies."""
         sample = hil_codec.hil_sensor_to_imu(msg)
         self.accel_frd_mps2 = None
         for each in self.failures.filter_imu(sample) if sample is not None else ():
             onboard.imu(each)
-            self.accel_frd_mps2 = each.accel_frd_mps2
+            self.accel_frd_mps2 = onboard.corrected_accel_frd_mps2(each.accel_frd_mps2)
         if onboard.ready != self._nav_ready:
             self._nav_ready = onboard.ready
             self.sys_status_due = True  # the pre-arm checks pass from now on

@@ -322,7 +322,7 @@ def simulate(
         if onboard is not None:
             nav = onboard.step(k, truth, plant.last_acc_enu_mps2)
             assert onboard.last_imu is not None
-            accel = onboard.last_imu.accel_frd_mps2
+            accel = onboard.onboard.corrected_accel_frd_mps2(onboard.last_imu.accel_frd_mps2)
         else:
             nav = navigation.measure(t, truth)
             if noisy_fix:

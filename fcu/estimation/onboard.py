@@ -113,6 +113,17 @@ class OnboardNavigation:
     def state(self) -> VehicleState | None:
         return None if self._estimate is None else self._estimate.state
 
+    def corrected_accel_frd_mps2(self, accel_frd_mps2: Vec3) -> Vec3:
+        """An accelerometer sample (body FRD) less the estimator's accelerometer bias: what
+        the controller's observers read, so that a turn-on bias (a BMI-160's is up to 0.39
+        m/s^2) is not taken for a disturbance. The sample itself before levelling."""
+        ekf = self.estimator.ekf
+        if ekf is None:
+            return accel_frd_mps2
+        bx, by, bz = ekf.accel_bias_flu_mps2  # body FLU: FRD's y and z change sign
+        ax, ay, az = accel_frd_mps2
+        return (ax - bx, ay + by, az + bz)
+
     def lift_off(self) -> None:
         """The rotors are commanded from now on: fuse every sensor from the next sample."""
         if not self.flying:
