@@ -42,6 +42,9 @@ REST_GYRO_RAD_S = 0.02
 REST_ACCEL_MPS2 = 0.25
 REST_NEAR_GROUND_M = 0.3
 RANGE_LOST_LOW_M = 1.0
+# the controller's accelerometer is corrected by the estimator's bias once the odometry has
+# aided the filter this long (it separates bias from tilt within a few seconds of fixes)
+BIAS_TRUSTED_AFTER_USEC = 2_000_000
 GROUND_RANGE_M = 0.0
 
 
@@ -83,6 +86,7 @@ class OnboardNavigation:
         self.flying = False  # the rotors have been commanded: every sample is fused
         self._resume = False  # the next IMU sample restarts the estimator's clock
         self._holding = False
+        self._aided_since_usec: int | None = None  # the odometry's first fused fix
         self._estimate: Estimate | None = None
 
     # ---- state ----
@@ -118,7 +122,15 @@ class OnboardNavigation:
         the controller's observers read, so that a turn-on bias (a BMI-160's is up to 0.39
         m/s^2) is not taken for a disturbance. The sample itself before levelling."""
         ekf = self.estimator.ekf
-        if ekf is None:
+        aided = self.estimator.health.pos_fused_usec
+        if ekf is None or aided is None:
+            return accel_frd_mps2
+        if self._aided_since_usec is None:
+            self._aided_since_usec = aided
+        if aided - self._aided_since_usec < BIAS_TRUSTED_AFTER_USEC:
+            # before the odometry has aided the filter for a while its horizontal bias is
+            # its tilt error (they are one unknown on the pad and in the dead-reckoned
+            # climb): taken as the sensor's, it steps the observers' disturbance at lift-off
             return accel_frd_mps2
         bx, by, bz = ekf.accel_bias_flu_mps2  # body FLU: FRD's y and z change sign
         ax, ay, az = accel_frd_mps2
