@@ -85,6 +85,8 @@ HOUSEKEEPING_PERIOD_S = 0.001
 # The estimator's faults are checked at 10 Hz of simulated time: within a tenth of a second
 # of the estimator's own timeouts (0.05 s IMU, 0.3-0.5 s vision), on the same steps every run.
 NAV_CHECK_PERIOD_USEC = 100_000
+# The odometry's frame as the FCU knows it: aligned with the pad's heading (east) at home.
+_VIO_FRAME = VioFrame()
 # Height above which a missing odometry is a fault: MAVeN's 1 m floor (navigation.md §1, the
 # simulator's SIM_VIO_MINAGL) and half a metre for the estimate's height error and the
 # descent's last fixes arriving late.
@@ -440,7 +442,7 @@ class FcuNode:
                 self.flight_log.sensor_message(msg)
             if onboard is not None:
                 try:
-                    fix = hil_codec.vio_odometry_to_sample(msg, VioFrame())
+                    fix = hil_codec.vio_odometry_to_sample(msg, _VIO_FRAME)
                 except hil_codec.HilCodecError:
                     self.counters.rejected_nav += 1
                     return

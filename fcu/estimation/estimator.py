@@ -212,6 +212,12 @@ class Estimator:
         self._acc_da, self._acc_dv, self._acc_dt_s = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 0.0
         self._next_pad_usec = 0  # the rest fusion's phase restarts with the clock
 
+    @property
+    def still_specific_force_mps2(self) -> float:
+        """|specific force| of this vehicle at rest: the levelled window's mean (gravity plus
+        the accelerometer's bias along it), nominal gravity before levelling."""
+        return self._pad_force_mps2
+
     def catch_up(self) -> None:
         """Run the delayed filter up to the last IMU sample (before a hold: a hold of any
         length then resumes from the same filter state, and the horizon lags again from the

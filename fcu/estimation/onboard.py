@@ -30,7 +30,8 @@ from sim_bridge.common.state import Vec3, VehicleState
 NAV_SOURCES = ("ekf", "ideal")
 SETTLE_S = 1.0  # pad fusion after levelling before the estimate counts as ready
 # At rest on the ground (PX4's vehicle_at_rest, from the IMU): for REST_WINDOW_S every gyro
-# sample under REST_GYRO_RAD_S and every |specific force| within REST_ACCEL_MPS2 of gravity,
+# sample under REST_GYRO_RAD_S and every |specific force| within REST_ACCEL_MPS2 of its value
+# at rest on the pad (gravity and the accelerometer's bias),
 # near the ground: the estimate within REST_NEAR_GROUND_M of it, or the rangefinder's last
 # reading below REST_NEAR_GROUND_M or none since one below RANGE_LOST_LOW_M (it reads nothing
 # under its 5 cm minimum, so on the ground it is silent). The limits are ten times the
@@ -68,7 +69,6 @@ class OnboardNavigation:
         vision_frame: VisionFrame | None = None,
     ) -> None:
         self.params = params
-        self.gravity_mps2 = float(gravity_mps2)
         self.ground_alt_m = ground_alt_m
         self._still_since_usec: int | None = None
         self._low_range = False  # the rangefinder's last reading says: near the ground
@@ -122,12 +122,10 @@ class OnboardNavigation:
         the controller's observers read, so that a turn-on bias (a BMI-160's is up to 0.39
         m/s^2) is not taken for a disturbance. The sample itself before levelling."""
         ekf = self.estimator.ekf
-        aided = self.estimator.health.pos_fused_usec
-        if ekf is None or aided is None:
+        aided, since = self.estimator.health.pos_fused_usec, self._aided_since_usec
+        if ekf is None or aided is None or since is None:
             return accel_frd_mps2
-        if self._aided_since_usec is None:
-            self._aided_since_usec = aided
-        if aided - self._aided_since_usec < BIAS_TRUSTED_AFTER_USEC:
+        if aided - since < BIAS_TRUSTED_AFTER_USEC:
             # before the odometry has aided the filter for a while its horizontal bias is
             # its tilt error (they are one unknown on the pad and in the dead-reckoned
             # climb): taken as the sensor's, it steps the observers' disturbance at lift-off
@@ -160,6 +158,8 @@ class OnboardNavigation:
         if self.flying:
             self._detect_rest(sample)
         est.push_imu(sample)
+        if self._aided_since_usec is None:
+            self._aided_since_usec = est.health.pos_fused_usec
         if self._settled_usec is None and est.aligned:
             self._settled_usec = int(sample.time_usec) + round(SETTLE_S * 1e6)
         self._estimate = est.estimate()
@@ -168,14 +168,15 @@ class OnboardNavigation:
         d = sample.distance_m
         if d is not None:
             self._low_range = d < REST_NEAR_GROUND_M
-        elif not self._low_range and self._last_range_m < RANGE_LOST_LOW_M:
-            self._low_range = True  # went silent on the way down: under its minimum
-        if d is not None:
             self._last_range_m = d
-        elif self._low_range:
-            # silent under its minimum near the ground: the vehicle is below it, so it reads
-            # the ground clearance at rest (PX4's EKF2_MIN_RNG; the body origin is at the skids)
-            sample = _GroundRange(sample.time_usec, GROUND_RANGE_M)
+        else:
+            if self._last_range_m < RANGE_LOST_LOW_M:
+                self._low_range = True  # went silent on the way down: under its minimum
+            if self._low_range:
+                # silent under its minimum near the ground: the vehicle is below it, so it
+                # reads the ground clearance at rest (PX4's EKF2_MIN_RNG; the body origin is
+                # at the skids)
+                sample = _GroundRange(sample.time_usec, GROUND_RANGE_M)
         if self.flying:
             self.estimator.push_range(sample)
 
@@ -189,7 +190,9 @@ class OnboardNavigation:
         f = (ax * ax + ay * ay + az * az) ** 0.5
         still = (
             max(abs(gx), abs(gy), abs(gz)) < REST_GYRO_RAD_S
-            and abs(f - self.gravity_mps2) < REST_ACCEL_MPS2
+            # against this vehicle's |f| on the pad, not nominal gravity: an accelerometer
+            # bias (up to 0.39 m/s^2) would otherwise keep it from ever being at rest
+            and abs(f - self.estimator.still_specific_force_mps2) < REST_ACCEL_MPS2
         )
         est = self._estimate
         near = self._low_range or (

@@ -42,3 +42,15 @@ def test_a_moving_vehicle_restarts_the_window():
         align.add(k * STEP_USEC, (0.0, 0.0, G), (0.0, 0.0, 0.0))
     assert align.add(300 * STEP_USEC, (0.0, 0.0, G + 0.5), (0.0, 0.0, 0.0)) is None
     assert align.restarts == 1 and "not still" in align.reason
+
+
+def test_with_a_biased_accelerometer_the_vehicle_on_the_ground_still_counts_as_at_rest():
+    """After the lift-off command the rest detector (zero-velocity fusion on the ground)
+    compares |f| with its value on the pad, not with nominal gravity: a 0.39 m/s^2 bias,
+    larger than REST_ACCEL_MPS2, must not hide the rest."""
+    nav = level_on(0.39)
+    assert nav.ready, nav.reason
+    nav.lift_off()
+    for k in range(1200, 1400):  # 0.5 s still on the pad, twice REST_WINDOW_S
+        nav.imu(ImuSample(k * STEP_USEC, (0.0, 0.0, -(G + 0.39)), (0.001, 0.0, 0.0)))
+    assert nav.at_rest
