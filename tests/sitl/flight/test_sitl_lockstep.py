@@ -5,8 +5,9 @@
   with the step's sensors sent again, never a step with an invented command.
 * The FCU alone against a simulator that is frozen (SIGSTOP): the loss is reported CRITICAL
   and the landed vehicle is disarmed.
-* ``mars-sitl run``: same seed, same flight; SIGTERM stops both children; a dying child ends
-  the run with one sentence.
+* ``mars-sitl run``: SIGTERM stops both children; a dying child ends the run with one
+  sentence. (Same seed, same flight: tests/sitl/flight/test_sitl_logging.py compares two runs'
+  --truth-csv and logs, tests/sitl/flight/test_determinism.py against recorded flights.)
 """
 
 from __future__ import annotations
@@ -16,7 +17,6 @@ import signal
 import socket
 import subprocess
 import time
-from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import (
@@ -28,7 +28,6 @@ from sitl_harness import (
     running_sitl,
     start_sitl,
 )
-from test_sitl_e2e import square_mission
 
 from fcu.fcu_params import FcuParams
 from fcu.mission.flight_modes import FlightMode, decode
@@ -168,38 +167,6 @@ def test_fcu_reports_simulator_loss_and_disarms_on_the_ground() -> None:
         gcs.close()
         stop(fcu)
         stop(sim)
-
-
-def test_same_seed_same_flight(tmp_path: Path) -> None:
-    """Two --speed max runs of one mission in gusts give identical ground truth from lift-off."""
-    truths = []
-    for run in range(2):
-        csv = tmp_path / f"truth{run}.csv"
-        with running_sitl(gusts="S2_moderate", seed=7, extra=(f"--truth-csv={csv}",)) as sitl:
-            gcs = GroundStation(sitl)
-            gcs.wait_heartbeat()
-            assert gcs.upload_mission(square_mission()) == mavlink2.MAV_MISSION_ACCEPTED
-            # MISSION_START arms and starts in one command (PX4), so the flight clock of the
-            # FCU and the simulator's lift-off are the same step in both runs
-            assert gcs.command(mavlink2.MAV_CMD_MISSION_START, 0, 4).result == 0
-            gcs.wait("HEARTBEAT", lambda m: not m.base_mode & 128, timeout_s=90.0, what="end")
-            gcs.close()
-        rows = csv.read_text().splitlines()[1:]
-        flying = [r.split(",", 2)[2] for r in rows if float(r.split(",")[2]) > 0.0]
-        truths.append(flying)
-    a, b = truths
-    assert len(a) > 400 * 20, f"only {len(a)} flight steps recorded"  # a ~30 s flight
-    n = min(len(a), len(b))
-    mismatch = next((k for k in range(n) if a[k] != b[k]), None)
-    assert mismatch is None, (
-        f"flights differ at flight step {mismatch}: {a[mismatch]} / {b[mismatch]}"
-    )
-    # The runs differ only in how long they sat after touchdown before the test stopped them
-    # (wall-clock dependent), so what matters is that the compared part holds the whole flight:
-    # it must reach the touchdown (back on the ground, z = 0, after climbing above 1 m).
-    heights = [float(row.split(",")[3]) for row in a[:n]]
-    climbed = next(k for k, z in enumerate(heights) if z > 1.0)
-    assert any(z == 0.0 for z in heights[climbed:]), "the compared part ends before touchdown"
 
 
 def test_sigterm_stops_both_processes() -> None:

@@ -195,13 +195,35 @@ def _flight_payloads(path: Path, topic: str) -> list[dict]:
     return [r for r in records if r.get("t_s", 0.0) > 0.0]
 
 
+def _flying_truth_rows(csv: Path) -> list[str]:
+    """The simulator's --truth-csv rows from lift-off (t_s > 0), minus the wall-clock column."""
+    rows = csv.read_text().splitlines()[1:]
+    return [r.split(",", 2)[2] for r in rows if float(r.split(",")[2]) > 0.0]
+
+
 def test_same_seed_same_truth_and_controller_messages(tmp_path: Path) -> None:
-    paths = []
+    """Two --speed max runs of one mission in gusts, MISSION_START arming and starting in one
+    command (PX4), so the flight clocks of both processes start at the same step: the same
+    ground truth in the simulator's --truth-csv and the same truth, gust and controller
+    messages in the log, from lift-off through touchdown."""
+    paths, truths = [], []
     for run in range(2):
         log_dir = tmp_path / f"run{run}"
-        with running_sitl(log_dir=log_dir, gusts="S2_moderate", seed=11) as sitl:
+        csv = tmp_path / f"truth{run}.csv"
+        extra = (f"--truth-csv={csv}",)
+        with running_sitl(log_dir=log_dir, gusts="S2_moderate", seed=11, extra=extra) as sitl:
             fly(sitl).close()
         paths.append(sitl.log_path)
+        truths.append(_flying_truth_rows(csv))
+    a, b = truths
+    n = min(len(a), len(b))
+    mismatch = next((k for k in range(n) if a[k] != b[k]), None)
+    assert mismatch is None, (
+        f"truth CSVs differ at flight step {mismatch}: {a[mismatch]} / {b[mismatch]}"
+    )
+    heights = [float(row.split(",")[3]) for row in a[:n]]
+    climbed = next(k for k, z in enumerate(heights) if z > 1.0)
+    assert any(z == 0.0 for z in heights[climbed:]), "the compared CSV part ends before touchdown"
     # The runs differ only in how long they sat after touchdown before being stopped (wall
     # clock), so each topic is compared over the common part, which must reach the touchdown.
     truth = [_flight_payloads(p, "/sim/truth/state") for p in paths]
