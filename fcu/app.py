@@ -14,6 +14,7 @@ import argparse
 import hashlib
 import logging
 import math
+import os
 import socket
 import sys
 from collections.abc import Sequence
@@ -29,6 +30,7 @@ from logs.recorder import Recorder
 from logs.run_metadata import run_metadata
 from sim_bridge.common.gc_tuning import settle_after_startup
 from sim_bridge.common.geodesy import LocalTangentPlane
+from sim_bridge.common.home import HOME_ENV, home_text, resolve_home
 from sim_bridge.common.params import with_params
 from sim_bridge.common.stop_signal import stop_on_signals
 from sim_bridge.environment.gust_profile import GustProfileError, resolve_gust_profile
@@ -58,6 +60,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gcs-port", type=int, default=None, help="default 14550")
     p.add_argument("--api-port", type=int, default=None, help="default 14540+instance")
     p.add_argument("--sim-port", type=int, default=None, help="default 4560+instance")
+    p.add_argument(
+        "--home",
+        default=None,
+        metavar="LAT,LON,ALT",
+        help=f"home on the Mars sphere (deg, deg, m); default {', '.join(HOME_ENV)}, else Jezero",
+    )
     p.add_argument("--bind", default=LOOPBACK, help="address to bind (default 127.0.0.1)")
     p.add_argument("--gcs-bind-port", type=int, default=None, help="default 18570+instance")
     p.add_argument("--api-bind-port", type=int, default=None, help="default 14580+instance")
@@ -100,6 +108,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"system id {system_id} is outside 1..255")
         if not (math.isfinite(args.rate) and 10.0 <= args.rate <= 2000.0):
             raise ValueError(f"rate must be between 10 and 2000 Hz, got {args.rate:g}")
+        home = resolve_home(args.home, os.environ)
         signing_key = None
         if args.signing_key is not None:
             signing_key = load_key_file(
@@ -147,7 +156,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     flight_log = None
     if args.log is not None:
         try:
-            flight_log = open_flight_log(args, system_id, links, signed=signing_key is not None)
+            flight_log = open_flight_log(
+                args, system_id, links, home_text(home), signed=signing_key is not None
+            )
         except (OSError, GustProfileError) as exc:
             for each in links.all():
                 each.close()
@@ -158,7 +169,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         system_id=system_id,
         rate_hz=args.rate,
         fcu_params=fcu_params,
-        ltp=LocalTangentPlane(),
+        ltp=LocalTangentPlane(home),
         flight_log=flight_log,
         signing_key=signing_key,
         nav_source=args.nav,
@@ -171,7 +182,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         root.addHandler(flight_log.python_log_handler())
         logging.getLogger("fcu").info("flight log %s opened", args.log)
     print(
-        f"fcu: system {system_id}; GCS link udp {args.bind}:{links.gcs.local_port} -> {gcs_remote};"
+        f"fcu: system {system_id}, home {home_text(home)};"
+        f" GCS link udp {args.bind}:{links.gcs.local_port} -> {gcs_remote};"
         f" API link udp {args.bind}:{links.api.local_port} -> {api_remote};"
         f" simulator udp {sim_host}:{sim_port}",
         flush=True,
@@ -205,7 +217,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def open_flight_log(
-    args: argparse.Namespace, system_id: int, links: FcuLinks, *, signed: bool = False
+    args: argparse.Namespace,
+    system_id: int,
+    links: FcuLinks,
+    home: str,
+    *,
+    signed: bool = False,
 ) -> FlightLog:
     """The run's MCAP file with its metadata and the gust profile attached."""
     profile = resolve_gust_profile(args.gusts)
@@ -220,6 +237,7 @@ def open_flight_log(
         "speed": args.speed,
         "gusts": args.gusts,
         "gust_profile_sha256": hashlib.sha256(profile.to_json().encode()).hexdigest(),
+        "home": home,  # LAT,LON,ALT on the Mars sphere: the local frame's origin
     }
     if args.sim_param:  # the true plant, navigation error ... the simulator started with
         config["sim_params"] = " ".join(args.sim_param)

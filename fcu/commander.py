@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fcu.mission.distance_limits import reposition_refusal
 from fcu.mission.flight_modes import FlightMode, decode_main_sub
 from fcu.mission.navigator import Navigator
 from fcu.mission.protocol import MissionServer
@@ -296,6 +297,10 @@ class Commander:
                 east, north, _ = self.ltp.to_enu(GeoPoint(lat, lon, self.ltp.home.alt_m))
             except ValueError as exc:
                 return f"reposition refused: {exc}"
+            limit_m = self.navigator.params.reposition_dist_max_m
+            too_far = reposition_refusal(GeoPoint(lat, lon, 0.0), self.ltp.to_geo(here), limit_m)
+            if too_far is not None:
+                return too_far
         if not math.isfinite(alt):
             up = here[2]
         elif frame in _GLOBAL_RELATIVE_FRAMES:

@@ -67,6 +67,7 @@ from sim_bridge.common.geodesy import LocalTangentPlane
 from sim_bridge.common.state import Vec3, VehicleState
 from sim_bridge.common.step_costs import TURN_AROUND, StepCosts
 from sim_bridge.plant.vehicle import VehicleParams
+from sim_bridge.sensors.imu import ImuSample
 from sim_bridge.sensors.vio import VioFrame
 from sim_bridge.wire import hil_codec
 from sim_bridge.wire.codec import layout_of, pack_frame
@@ -176,6 +177,7 @@ class FcuNode:
         )
         self.nav: VehicleState | None = None
         self.accel_frd_mps2: Vec3 | None = None  # the step's accelerometer sample (HIL_SENSOR)
+        self.imu_sample: ImuSample | None = None  # the last IMU sample taken in (HIGHRES_IMU)
         self.nav_out: NavigatorOutput | None = None
         self.last_output = LoopOutput(IDLE, None, False)
         self.time_usec = 0
@@ -300,6 +302,7 @@ class FcuNode:
             comm_errors=self.comm_errors(),
             comm_received=sum(link.counters.rx_messages for link in self.links.ground()),
             estimator=self.estimator_status(),
+            imu=self.imu_sample,
         )
 
     def estimator_status(self) -> EstimatorStatus | None:
@@ -490,6 +493,7 @@ class FcuNode:
                 self._pending_usec = msg.time_usec
                 if onboard is None:
                     self.accel_frd_mps2 = hil_codec.hil_sensor_accel(msg)
+                    self.imu_sample = hil_codec.hil_sensor_to_imu(msg) or self.imu_sample
                 else:
                     self._estimate_step(onboard, msg)
         elif kind not in _HIL_MESSAGES:
@@ -519,6 +523,7 @@ class FcuNode:
         self.accel_frd_mps2 = None
         for each in self.failures.filter_imu(sample) if sample is not None else ():
             onboard.imu(each)
+            self.imu_sample = each
             self.accel_frd_mps2 = onboard.corrected_accel_frd_mps2(each.accel_frd_mps2)
         if onboard.ready != self._nav_ready:
             self._nav_ready = onboard.ready

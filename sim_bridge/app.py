@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import shutil
 import sys
 import tempfile
@@ -25,6 +26,7 @@ import numpy as np
 from sim_bridge import arg_types
 from sim_bridge.common.gc_tuning import settle_after_startup
 from sim_bridge.common.geodesy import LocalTangentPlane
+from sim_bridge.common.home import HOME_ENV, resolve_home
 from sim_bridge.common.params import with_params
 from sim_bridge.common.speed_factor import parse_speed
 from sim_bridge.common.stop_signal import stop_on_signals
@@ -69,6 +71,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="NAME=VALUE",
         help="start with this SIM_* parameter value (repeatable; SIM_SEED is --seed)",
+    )
+    p.add_argument(
+        "--home",
+        default=None,
+        metavar="LAT,LON,ALT",
+        help=f"home on the Mars sphere (deg, deg, m); default {', '.join(HOME_ENV)}, else Jezero",
     )
     p.add_argument("--bind", default=LOOPBACK, help="address to bind (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=None, help="HIL port (default 4560+instance)")
@@ -117,6 +125,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.seed > SEED_MAX:
             raise ValueError(f"the seed must be at most {SEED_MAX} (SIM_SEED), got {args.seed}")
         sim_params, profile = start_settings(args)
+        home = resolve_home(args.home, os.environ)
         port = args.port if args.port is not None else instance_ports(args.instance).sim
         sock = bind_udp(args.bind, port, "simulator HIL")
         texture = resolve_texture_profile(args.texture)
@@ -124,7 +133,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"sim_bridge: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     system_id = args.sysid if args.sysid is not None else 1 + args.instance
-    ltp = LocalTangentPlane()
+    ltp = LocalTangentPlane(home)
     core = SimCore(
         VehicleParams(),
         sim_params,

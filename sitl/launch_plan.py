@@ -17,6 +17,8 @@ from pathlib import Path
 from fcu.control.controllers import CONTROLLERS
 from fcu.estimation.onboard import NAV_SOURCES
 from sim_bridge import arg_types
+from sim_bridge.common.geodesy import JEZERO_HOME, GeoPoint
+from sim_bridge.common.home import HOME_ENV, home_text, resolve_home
 from sim_bridge.common.speed_factor import parse_speed
 from sim_bridge.environment.gust_profile import CALM_NAMES
 from sim_bridge.sensors.texture_profile import (
@@ -69,6 +71,15 @@ def add_sitl_arguments(
         " file of featureless regions, where the odometry gives no fix",
     )
     parser.add_argument("--seed", type=arg_types.seed, default=0)
+    parser.add_argument(
+        "--home",
+        default=None,
+        metavar="LAT,LON,ALT",
+        help="home on the Mars sphere: latitude and longitude (deg) and altitude above the"
+        f" sphere (m), e.g. PX4 SITL's 47.397742,8.545594,488; default {', '.join(HOME_ENV)}"
+        f" when set (as PX4 SITL reads them), else Jezero crater"
+        f" ({JEZERO_HOME.lat_deg:g},{JEZERO_HOME.lon_deg:g},{JEZERO_HOME.alt_m:g})",
+    )
     parser.add_argument(
         "--sim-param",
         type=arg_types.sim_param,
@@ -138,12 +149,23 @@ def sim_param_values(args: argparse.Namespace) -> dict[str, float]:
         raise CliError(f"--sim-param {exc}") from None
 
 
+def home_of(args: argparse.Namespace) -> GeoPoint:
+    """The run's home: ``--home``, else the ``PX4_HOME_*`` environment, else Jezero; a
+    :class:`CliError` naming the bad value otherwise."""
+    flag = getattr(args, "home", None)
+    try:
+        return resolve_home(flag, os.environ)
+    except ValueError as exc:
+        raise CliError(f"--home: {exc}" if flag is not None else str(exc)) from None
+
+
 @dataclass(frozen=True, slots=True)
 class LaunchPlan:
     """The two child command lines of ``mars-sitl run`` and the banner it prints."""
 
     ports: VehiclePorts
     sysid: int
+    home: GeoPoint
     log_path: Path | None
     sim_args: tuple[str, ...]
     fcu_args: tuple[str, ...]
@@ -159,6 +181,7 @@ def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> La
     for the log's metadata, to the FCU.
     """
     sim_params = sim_param_values(args)
+    home = home_of(args)
     texture = getattr(args, "texture", "uniform")
     try:
         resolve_texture_profile(texture)  # refused here, before anything starts
@@ -185,6 +208,7 @@ def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> La
         f"--seed={args.seed}",
         f"--port={ports.sim}",
         f"--texture={texture}",
+        f"--home={home_text(home)}",
     ]
     assignments = [f"{name}={value!r}" for name, value in sim_params.items()]
     sim_args += [f"--param={a}" for a in assignments]
@@ -206,6 +230,7 @@ def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> La
         f"--gcs-port={ports.gcs_remote}",
         f"--api-bind-port={ports.api_bind}",
         f"--api-port={ports.api_remote}",
+        f"--home={home_text(home)}",
     ]
     if getattr(args, "signing_key", None) is not None:
         # the path, not the key: command lines are visible to every user in ps
@@ -227,6 +252,7 @@ def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> La
         f"  simulator udp 127.0.0.1:{ports.sim} (HIL lockstep)\n"
         + (f"  sim params {' '.join(assignments)}\n" if assignments else "")
         + (f"  texture   {texture}\n" if texture != "uniform" else "")
+        + (f"  home      {home_text(home)}\n" if home != JEZERO_HOME else "")
         + (
             "  signing   on: the GCS and API links sign and require MAVLink 2 signatures\n"
             if getattr(args, "signing_key", None) is not None
@@ -234,7 +260,7 @@ def launch_plan(args: argparse.Namespace, *, sim_gusts: str | None = None) -> La
         )
         + f"  log       {log_path if log_path is not None else 'off (--no-log)'}"
     )
-    return LaunchPlan(ports, sysid, log_path, tuple(sim_args), tuple(fcu_args), banner)
+    return LaunchPlan(ports, sysid, home, log_path, tuple(sim_args), tuple(fcu_args), banner)
 
 
 def add_run_arguments(parser: argparse.ArgumentParser) -> None:

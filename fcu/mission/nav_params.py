@@ -49,6 +49,28 @@ class NavParams:
         unit="m",
         description="waypoint acceptance radius (3D) when a mission item gives none",
     )
+    # PX4's MIS_DIST_1WP (mission_params.c: 900 m default, 0 disables), checked as PX4 does
+    # against the vehicle's current position, here when the mission is uploaded
+    first_wp_dist_max_m: float = param(
+        900.0,
+        name="MIS_DIST_1WP",
+        minimum=0.0,
+        maximum=10_000.0,
+        unit="m",
+        description="largest horizontal distance from the vehicle to the first waypoint of an"
+        " uploaded mission (a farther one is refused); 0 disables the check",
+    )
+    # PX4 has no distance limit on DO_REPOSITION (only its geofence): the same 900 m as
+    # MIS_DIST_1WP keeps a goto typed for another planet's coordinates on the ground
+    reposition_dist_max_m: float = param(
+        900.0,
+        name="NAV_REPOS_DIST",
+        minimum=0.0,
+        maximum=10_000.0,
+        unit="m",
+        description="largest horizontal distance from the vehicle of a DO_REPOSITION target"
+        " (a farther one is denied); 0 disables the check",
+    )
     takeoff_alt_m: float = param(
         2.5,
         name="NAV_TKO_ALT",

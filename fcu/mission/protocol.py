@@ -18,11 +18,12 @@ Invariants:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.mission.items import DEFAULT_MAX_ITEMS, MissionItem, validate_mission
+from fcu.mission.items import DEFAULT_MAX_ITEMS, MissionItem, MissionResult, validate_mission
 
 # §2.6 "Timeouts / retries", PX4 row: re-request a missing item every 250 ms (the spec's plan-item
 # timeout) until the 5 s protocol timeout passes without one, i.e. 20 re-requests, then cancel.
@@ -164,6 +165,8 @@ class MissionServer:
         self.counters = MissionCounters()
         self._transaction: _Upload | _Download | None = None
         self._finished: _FinishedUpload | None = None
+        # checks of a valid mission against the vehicle (where it is), set by the node
+        self.feasibility: Callable[[tuple[MissionItem, ...]], MissionResult] | None = None
 
     @property
     def busy(self) -> bool:
@@ -233,6 +236,8 @@ class MissionServer:
     ) -> tuple[Outgoing, ...]:
         self._transaction = None
         result = validate_mission(items, max_items=self.max_items)
+        if result.accepted and self.feasibility is not None:
+            result = self.feasibility(items)
         self._finished = _FinishedUpload(partner, len(items) - 1, result.code)
         ack = SendAck(partner, result.code)
         if not result.accepted:

@@ -15,8 +15,9 @@ from collections.abc import Iterable
 import orjson
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fcu.mission.distance_limits import first_waypoint_check
 from fcu.mission.flight_modes import FlightMode
-from fcu.mission.items import MissionItem
+from fcu.mission.items import MissionItem, MissionResult
 from fcu.mission.protocol import (
     Partner,
     SendAck,
@@ -52,6 +53,14 @@ class MissionService:
         self._node = node
         self.next_current_s = 0.0  # wall clock of the next 1 Hz MISSION_CURRENT
         self._last_current: tuple[int, int, int] | None = None  # (seq, total, state) sent
+        node.missions.feasibility = self._first_waypoint_check
+
+    def _first_waypoint_check(self, items: tuple[MissionItem, ...]) -> MissionResult:
+        """MIS_DIST_1WP from where the vehicle is now (home before the first fix)."""
+        node = self._node
+        here = (node.nav or VehicleState.hover((0.0, 0.0, 0.0))).pos_enu_m
+        nav = node.navigator
+        return first_waypoint_check(items, here, nav.ltp, nav.params.first_wp_dist_max_m)
 
     def handle(self, link: UdpLink, msg: mavlink2.MAVLink_message, now_s: float) -> None:
         node = self._node

@@ -42,6 +42,7 @@ from sim_bridge.common.frames import (
 from sim_bridge.common.geodesy import LocalTangentPlane, to_degE7
 from sim_bridge.common.state import Vec3, VehicleState
 from sim_bridge.plant.actuators import ActuatorCommands
+from sim_bridge.sensors.imu import ImuSample
 from sim_bridge.wire.telemetry_names import (
     FESO_DEBUG_ARRAY_ID,
     FESO_DEBUG_NAME,
@@ -55,6 +56,7 @@ _MM_PER_M = 1000
 _CM_PER_M = 100
 _CDEG_PER_TURN = 36000
 _IDENTITY_QUAT = (1.0, 0.0, 0.0, 0.0)
+_ZERO3 = (0.0, 0.0, 0.0)
 
 # PWM of SERVO_OUTPUT_RAW (µs): the usual 1000..2000 µs servo range; 0 = no valid output.
 PWM_MIN_US = 1000
@@ -103,6 +105,8 @@ class TelemetrySnapshot:
     comm_received: int = 0
     # the onboard estimator's health (--nav ekf); None: the simulator's solution is flown
     estimator: EstimatorStatus | None = None
+    # the last IMU sample the FCU took in (body FRD), None before the first one
+    imu: ImuSample | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.time_usec, bool) or not isinstance(self.time_usec, int):
@@ -553,6 +557,51 @@ def build_estimator_status(s: TelemetrySnapshot) -> OutgoingMessage:
     )
 
 
+# HIGHRES_IMU.fields_updated: the accelerometer and gyro axes (HIGHRES_IMU_UPDATED_* bits
+# 0..5); there is no magnetometer on Mars and no barometer or temperature in the IMU sample
+HIGHRES_IMU_ACCEL_GYRO_BITS = (
+    mavlink2.HIGHRES_IMU_UPDATED_XACC
+    | mavlink2.HIGHRES_IMU_UPDATED_YACC
+    | mavlink2.HIGHRES_IMU_UPDATED_ZACC
+    | mavlink2.HIGHRES_IMU_UPDATED_XGYRO
+    | mavlink2.HIGHRES_IMU_UPDATED_YGYRO
+    | mavlink2.HIGHRES_IMU_UPDATED_ZGYRO
+)
+
+
+def build_highres_imu(s: TelemetrySnapshot) -> OutgoingMessage:
+    """HIGHRES_IMU (105): the last IMU sample, specific force (m/s^2) and rates (rad/s) in
+    body FRD, stamped with the sample's own time (a frozen stamp: no new sample); before the
+    first sample every field 0 and no bit in ``fields_updated``."""
+    imu = s.imu
+    if imu is None:
+        time_usec, (ax, ay, az), (gx, gy, gz), updated = s.time_usec, _ZERO3, _ZERO3, 0
+    else:
+        time_usec, updated = imu.time_usec, HIGHRES_IMU_ACCEL_GYRO_BITS
+        (ax, ay, az), (gx, gy, gz) = imu.accel_frd_mps2, imu.gyro_frd_rad_s
+    return OutgoingMessage(
+        "HIGHRES_IMU",
+        {
+            "time_usec": time_usec,
+            "xacc": ax,
+            "yacc": ay,
+            "zacc": az,
+            "xgyro": gx,
+            "ygyro": gy,
+            "zgyro": gz,
+            "xmag": 0.0,
+            "ymag": 0.0,
+            "zmag": 0.0,
+            "abs_pressure": 0.0,
+            "diff_pressure": 0.0,
+            "pressure_alt": 0.0,
+            "temperature": 0.0,
+            "fields_updated": updated,
+            "id": 0,
+        },
+    )
+
+
 def build_system_time(s: TelemetrySnapshot) -> OutgoingMessage:
     """SYSTEM_TIME (2): no Unix time on Mars SITL (0 = unknown), boot time of the FCU clock."""
     return OutgoingMessage("SYSTEM_TIME", {"time_unix_usec": 0, "time_boot_ms": s.time_boot_ms})
@@ -575,6 +624,7 @@ BUILDERS: Mapping[int, Builder] = MappingProxyType(
         mavlink2.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY: build_debug_float_array,
         mavlink2.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: build_actuator_output_status,
         mavlink2.MAVLINK_MSG_ID_ESTIMATOR_STATUS: build_estimator_status,
+        mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU: build_highres_imu,
     }
 )
 

@@ -67,8 +67,13 @@ GCS_LINK_STREAMS: tuple[StreamDefault, ...] = (
     StreamDefault(mavlink2.MAVLINK_MSG_ID_ESTIMATOR_STATUS, 5.0, "faults seen within 0.2 s"),
 )
 
+# Available on request only (MAV_CMD_SET_MESSAGE_INTERVAL), off by default as on PX4's GCS
+# link: HIGHRES_IMU, the IMU samples the FCU flies on (MAVSDK's Telemetry.set_rate_imu).
+ON_REQUEST_STREAMS: tuple[int, ...] = (mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU,)
+
 DEFAULT_INTERVALS_US: Mapping[int, int] = MappingProxyType(
     {stream.message_id: stream.interval_us for stream in GCS_LINK_STREAMS}
+    | dict.fromkeys(ON_REQUEST_STREAMS, INTERVAL_DISABLED)
 )
 
 

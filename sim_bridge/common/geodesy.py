@@ -137,5 +137,16 @@ class LocalTangentPlane:
         )
 
 
+def surface_distance_m(a: GeoPoint, b: GeoPoint) -> float:
+    """Great-circle distance (m) between the points under ``a`` and ``b`` on the Mars sphere
+    (altitudes ignored): the horizontal distance a flight between them covers. Haversine
+    form, accurate at every distance from millimetres to the antipode."""
+    lat_a, lat_b = math.radians(a.lat_deg), math.radians(b.lat_deg)
+    half_dlat = (lat_b - lat_a) / 2.0
+    half_dlon = math.radians(b.lon_deg - a.lon_deg) / 2.0
+    h = math.sin(half_dlat) ** 2 + math.cos(lat_a) * math.cos(lat_b) * math.sin(half_dlon) ** 2
+    return 2.0 * MARS_RADIUS_M * math.asin(min(1.0, math.sqrt(h)))
+
+
 def _dot(a: Vec3, b: Vec3) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]

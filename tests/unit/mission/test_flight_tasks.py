@@ -63,6 +63,8 @@ def test_parameter_table_names_fit_mavlink_and_defaults_are_the_documented_ones(
         "NAV_ACCEL": 1.0,
         "NAV_YAW_RATE": 0.5,
         "NAV_ACC_RAD": 0.5,
+        "MIS_DIST_1WP": 900.0,  # PX4's default
+        "NAV_REPOS_DIST": 900.0,  # the same limit for DO_REPOSITION
         "NAV_TKO_ALT": 2.5,
         "NAV_LAND_SPD": 0.5,
         "NAV_RTL_ALT": 5.0,

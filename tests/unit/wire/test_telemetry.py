@@ -450,7 +450,9 @@ def test_default_rates_follow_the_px4_gcs_link():
     assert {m: scheduler.interval_us(m) for m in expected_hz} == {
         m: round(1e6 / hz) for m, hz in expected_hz.items()
     }
-    assert set(scheduler.message_ids) == set(expected_hz)
+    # HIGHRES_IMU is there on request only (SET_MESSAGE_INTERVAL), off until then
+    assert scheduler.interval_us(ID.MAVLINK_MSG_ID_HIGHRES_IMU) == -1
+    assert set(scheduler.message_ids) == set(expected_hz) | {ID.MAVLINK_MSG_ID_HIGHRES_IMU}
 
 
 def test_unknown_message_is_unsupported_and_not_available():
@@ -503,7 +505,8 @@ def _only(scheduler: StreamScheduler, keep: int) -> StreamScheduler:
 
 def test_everything_is_due_at_the_first_call():
     scheduler = StreamScheduler()
-    assert scheduler.due(100.0) == scheduler.message_ids
+    enabled = tuple(m for m in scheduler.message_ids if scheduler.interval_us(m) > 0)
+    assert scheduler.due(100.0) == enabled  # the on-request HIGHRES_IMU is not
 
 
 def test_due_follows_the_interval_with_explicit_times():
