@@ -2,7 +2,7 @@
 
 PX4 refuses a mission whose first waypoint is farther than ``MIS_DIST_1WP`` (900 m) from the
 vehicle's current position: a mission left over from another take-off site, or typed for
-another place (PX4 SITL's Zurich coordinates on the Mars sphere are 1,700 km from Jezero),
+another place (PX4 SITL's Zurich coordinates on the Mars sphere are 3,689 km from Jezero),
 must not send the vehicle off towards it. The same limit, ``NAV_REPOS_DIST``, guards
 DO_REPOSITION. Distances are horizontal, along the Mars sphere between the points under the
 vehicle and under the target; a limit of 0 disables its check.
