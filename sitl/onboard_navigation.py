@@ -41,7 +41,7 @@ from sim_bridge.sim_core import (
 )
 from sim_bridge.sim_params import SimParams
 
-PREROLL_MAX_S = 10.0  # the estimator is ready after EKF2_ALIGN_T + SETTLE_S, 2 s by default
+PREROLL_MAX_S = 10.0  # the estimator is ready after EKF2_ALIGN_T + SETTLE_S, 3 s by default
 
 
 class InProcessNavigation:

@@ -116,8 +116,12 @@ def vision_vel_model(
     return rows, [vel_enu_mps[i] - predicted[i] for i in range(3)], [variance] * 3
 
 
-def yaw_model(ekf: ErrorStateFilter, yaw_enu_rad: float, variance: float) -> Model | None:
-    """Rows of an odometry heading (in ENU), or None near the vertical (heading undefined)."""
+def yaw_model(
+    ekf: ErrorStateFilter, yaw_enu_rad: float, variance: float, *, through_frame: bool = True
+) -> Model | None:
+    """Rows of a heading (in ENU), or None near the vertical (heading undefined): the
+    odometry's, seen through its frame's heading offset, or with ``through_frame`` False the
+    vehicle's own (the heading held at rest)."""
     cx, cy, cz = quat_rotate(ekf.q_enu_flu, (1.0, 0.0, 0.0))
     n = cx * cx + cy * cy
     if n < 0.25:  # the body x axis within 60 deg of the vertical
@@ -126,6 +130,8 @@ def yaw_model(ekf: ErrorStateFilter, yaw_enu_rad: float, variance: float) -> Mod
     rows[0, ATT] = -cx * cz / n
     rows[0, ATT + 1] = -cy * cz / n
     rows[0, ATT + 2] = 1.0
-    rows[0, EVH] = 1.0
-    predicted = math.atan2(cy, cx) + ekf.ev_yaw_offset_rad
+    predicted = math.atan2(cy, cx)
+    if through_frame:
+        rows[0, EVH] = 1.0
+        predicted += ekf.ev_yaw_offset_rad
     return rows, [wrap_pi(yaw_enu_rad - predicted)], [variance]

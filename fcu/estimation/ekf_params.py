@@ -321,11 +321,12 @@ class EkfParams:
         unit="s",
         description="output predictor velocity time constant (PX4 default)",
     )
-    # The output's position correction moves it without a velocity to match: the controller
-    # sees position and velocity disagree by the filter's position error / EKF2_TAU_POS and
-    # holds the compromise as tracking error (at 0.25 s, PX4's default, 5 mm/s sustained for
-    # seconds on the S2 figure eight). At 1 s the control error falls from 10.1 to 6.9 mm;
-    # the price is that the output takes 1 s to follow a position correction
+    # The output's position correction moves it by the filter's position error / EKF2_TAU_POS
+    # per second; the output reports that rate in its velocity (output_predictor), and the
+    # slower correction still flies better: on the default S2 mission the control error is
+    # 5.8 mm at 0.25 s (PX4's default) and 4.8 mm at 1 s (without the rate in the velocity,
+    # 10.1 and 6.9 mm on the S2 figure eight). The price is that the output takes 1 s to
+    # follow a position correction
     tau_pos_s: float = param(
         1.0,
         name="EKF2_TAU_POS",

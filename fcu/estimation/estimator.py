@@ -49,7 +49,7 @@ from fcu.estimation.measurements import (
     VisionInput,
 )
 from fcu.estimation.output_predictor import OutputPredictor
-from sim_bridge.common.frames import quat_from_euler_zyx, rotate_about_z
+from sim_bridge.common.frames import euler_zyx_from_quat, quat_from_euler_zyx, rotate_about_z
 from sim_bridge.common.rigid_body import body_rates_flu_to_euler_rates
 from sim_bridge.common.state import Vec3, VehicleState
 
@@ -57,6 +57,14 @@ MAX_IMU_DT_S = 0.1  # a larger gap is a lost IMU, not a step: the sample only re
 PAD_FUSION_USEC = 20_000  # pad fusion at 50 Hz: enough to hold the biases
 INNOVATION_LOG = 1024  # recent innovations kept for the caller (bounded)
 ZERO_VEL_GATE_SD = 5.0
+# At rest without a heading source (the odometry's), the heading recorded when the rest began
+# is fused every 200 ms with a variance of 0.01 rad^2, as EKF2's zero-innovation heading
+# update at rest does: the yaw gyro bias (EKF2_GBIAS_INIT 0.1 rad/s) is learnt on the pad.
+# Without it the heading left the pad 13 deg uncertain after the 2 s climb to the odometry's
+# floor, the rangefinder's noise in the tilted climb pulled it 4 deg off through the
+# covariance, and the first fix pushed that back through the horizontal velocity.
+STATIC_YAW_USEC = 200_000
+STATIC_YAW_VAR_RAD2 = 0.01
 EV_HPOS, EV_VPOS, EV_VEL, EV_YAW = 1, 2, 4, 8  # EKF2_EV_CTRL bits
 
 
@@ -119,6 +127,8 @@ class Estimator:
         self._on_pad = True
         self._at_rest = False  # the caller's rest detector: zero velocity is fused
         self._next_pad_usec = 0
+        self._static_yaw_rad: float | None = None  # the heading held while at rest
+        self._next_static_yaw_usec = 0
         self._pad_force_mps2 = self.gravity_mps2
         self._ev_ctrl = int(params.vision_control)
 
@@ -336,6 +346,11 @@ class Estimator:
         if resting and t_horizon >= self._next_pad_usec:
             self._next_pad_usec = t_horizon + PAD_FUSION_USEC
             self._fuse_pad(t_horizon)
+        if not resting:
+            self._static_yaw_rad = None
+        elif t_horizon >= self._next_static_yaw_usec:
+            self._next_static_yaw_usec = t_horizon + STATIC_YAW_USEC
+            self._hold_static_yaw(t_horizon)
         waiting = self._waiting
         for _ in range(2 * int(self.params.buffer_len)):  # bounded: each pass removes one
             head = None
@@ -400,6 +415,20 @@ class Estimator:
             ZERO_VEL_GATE_SD,
             None,
         )
+
+    def _hold_static_yaw(self, t: int) -> None:
+        ekf = self.ekf
+        assert ekf is not None
+        vision_yaw = self._ev_ctrl & EV_YAW and self.health.vision_fused_usec is not None
+        if vision_yaw and t - self.health.vision_fused_usec <= self.health.vision_timeout_usec:
+            return  # the odometry's heading is fused
+        yaw = euler_zyx_from_quat(ekf.q_enu_flu)[2]
+        if self._static_yaw_rad is None:
+            self._static_yaw_rad = yaw
+            return
+        model = yaw_model(ekf, self._static_yaw_rad, STATIC_YAW_VAR_RAD2, through_frame=False)
+        if model is not None:
+            self._apply(t, "static_yaw", model, ZERO_VEL_GATE_SD, None, (0,))
 
     def _fuse_range(self, t: int, sample: RangeInput, lag_s: float) -> None:
         p, c = self.params, self.counts.range
@@ -484,8 +513,14 @@ class Estimator:
         else:
             tp = math.sin(pitch) / cp
             rates = (wx + sr * tp * wy + cr * tp * wz, cr * wy - sr * wz, (sr * wy + cr * wz) / cp)
+        # the velocity of the reported position: inertial, plus the correction's rate
+        v, c = out.vel_enu_mps, out.pos_correction_mps
         state = VehicleState(
-            out.time_usec * 1e-6, out.pos_enu_m, out.vel_enu_mps, (roll, pitch, yaw), rates
+            out.time_usec * 1e-6,
+            out.pos_enu_m,
+            (v[0] + c[0], v[1] + c[1], v[2] + c[2]),
+            (roll, pitch, yaw),
+            rates,
         )
         return Estimate(out.time_usec, state, self._pos_std, self._vel_std, True, "")
 

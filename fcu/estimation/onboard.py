@@ -28,7 +28,14 @@ from sim_bridge.common.state import Vec3, VehicleState
 # What the controller flies on: this estimator on the raw sensors, or the simulator's
 # navigation solution (truth plus its error model, for controller-only studies).
 NAV_SOURCES = ("ekf", "ideal")
-SETTLE_S = 1.0  # pad fusion after levelling before the estimate counts as ready
+# Pad fusion after levelling before the estimate counts as ready. The gyro's biases
+# (EKF2_GBIAS_INIT: 0.1 rad/s unknown at switch-on) are learnt here: x and y through the tilt
+# that the zero velocity sees, z through the heading held at rest. The climb to the
+# odometry's 1 m floor is then dead-reckoned on settled biases. After 1 s they were not: the
+# horizontal error reached 12 cm before the first fix, and the fix's correction became the
+# controller's largest error (control error of the default S2 flight 6.6 mm; 4.8 mm after
+# 2 s, 4.7 mm after 3 s).
+SETTLE_S = 2.0
 # At rest on the ground (PX4's vehicle_at_rest, from the IMU): for REST_WINDOW_S every gyro
 # sample under REST_GYRO_RAD_S and every |specific force| within REST_ACCEL_MPS2 of its value
 # at rest on the pad (gravity and the accelerometer's bias),

@@ -11,6 +11,13 @@ holds predictions minus the sum of corrections made so far, and adding the curre
 gives the corrected history. EKF2's integral term and its separate vertical channel are not
 reproduced.
 
+The velocity the output reports is the inertial velocity plus the rate at which the last
+correction moves the position (``pos_correction_mps``, the position correction over its
+filter step): the derivative of the position it reports. Without it the controller reads a
+position that moves by the correction and a velocity that does not, and, holding the two
+apart, makes the disagreement a tracking error: on the default S2 mission 5.4 mm of control
+error after the lift-off, against 3.1 mm with it (2.0 mm on the simulator's exact state).
+
 The per-sample step is plain float arithmetic (no numpy, no helper calls): it runs 400 times
 a second. The quaternion step is first order, q (1, w dt / 2) normalised: its error is
 |w dt|^3 / 48, 3e-10 rad per sample at 1 rad/s and 400 Hz.
@@ -42,6 +49,7 @@ class OutputPredictor:
         # (time_usec, q, vel - sum_vel, pos - sum_pos), bounded: one entry per buffered IMU sample
         self._history: deque[tuple[int, Quat, Vec3, Vec3]] = deque(maxlen=max_len)
         self.tracking_error: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad, m/s, m
+        self.pos_correction_mps: Vec3 = (0.0, 0.0, 0.0)  # ENU: the last correction / its step
 
     def step(
         self,
@@ -151,6 +159,7 @@ class OutputPredictor:
         k_vel, k_pos = min(1.0, dt_s / tau_vel_s), min(1.0, dt_s / tau_pos_s)
         dv = (k_vel * vel_err[0], k_vel * vel_err[1], k_vel * vel_err[2])
         dp = (k_pos * pos_err[0], k_pos * pos_err[1], k_pos * pos_err[2])
+        self.pos_correction_mps = (dp[0] / dt_s, dp[1] / dt_s, dp[2] / dt_s)
         self._sum_vel = (sv[0] + dv[0], sv[1] + dv[1], sv[2] + dv[2])
         self._sum_pos = (sp[0] + dp[0], sp[1] + dp[1], sp[2] + dp[2])
         v, p = self.vel_enu_mps, self.pos_enu_m

@@ -27,7 +27,7 @@ from sim_bridge.sim_params import SimParams
 from sitl.onboard_navigation import fly_on_truth
 
 RATE_HZ = 400.0
-PAD_S = 2.0  # on the pad before the take-off: the estimator levels in EKF2_ALIGN_T = 1 s
+PAD_S = 3.0  # on the pad before the take-off: EKF2_ALIGN_T (1 s) and SETTLE_S (2 s)
 FLIGHT_S = 30.0
 SEED = 7
 IDLE = ActuatorCommands(0.0, 0.0, 0.0, 0.0)

@@ -141,14 +141,14 @@ LOCKSTEP_SEED = 4
 LOCKSTEP_GUSTS = "S2_moderate"
 # The FCU flies on its own estimator (``python -m fcu`` defaults to ``--nav ekf``), fed by the
 # simulator's IMU, rangefinder and visual odometry; it is ready to arm once it has levelled
-# and settled on the pad (EKF2_ALIGN_T + fcu.estimation.onboard.SETTLE_S, 2 s of simulated
-# time), so the mission starts after about 3 s on the ground, at a step fixed in advance (a
+# and settled on the pad (EKF2_ALIGN_T + fcu.estimation.onboard.SETTLE_S, 3 s of simulated
+# time), so the mission starts after about 3.5 s on the ground, at a step fixed in advance (a
 # start that waited for the ready report would start at a step the wall clock picks). The step
-# is off the 10 Hz grid of the FCU's navigation check: a start on it (step 1200) lands at once
+# is off the 10 Hz grid of the FCU's navigation check: a start on it (step 1400) lands at once
 # on a false "IMU lost", the estimator's last IMU stamp being the end of its hold on the pad
 # (a known FCU fault, to be fixed there; this flight is about determinism, not about it).
-LOCKSTEP_START_STEP = 1210  # MISSION_START between step 1210 and 1211 (3.025 s on the ground)
-LOCKSTEP_STEPS = 8810  # 19 s after the start: take-off, one waypoint and most of the way back
+LOCKSTEP_START_STEP = 1410  # MISSION_START between step 1410 and 1411 (3.525 s on the ground)
+LOCKSTEP_STEPS = LOCKSTEP_START_STEP + 7600  # 19 s: take-off, one waypoint and most of the way back
 # Wall time the simulator waits for an answer before it counts a stall (SIM_STALL_MS): a stall
 # re-sends the step and the FCU counts it in its health, so on a loaded machine the default
 # 1 s would fail the flight for a reason that is not the code's

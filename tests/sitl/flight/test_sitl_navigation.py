@@ -70,9 +70,15 @@ def stop_distance_m(speed_mps: float) -> float:
 # ---- missions ------------------------------------------------------------------------------------
 
 
-def write_plan(path: Path, items: Sequence[tuple[int, float, float, float, float]]) -> Path:
+def write_plan(
+    path: Path,
+    items: Sequence[tuple[int, float, float, float, float]],
+    *,
+    yaw_deg: float | None = None,
+) -> Path:
     """A QGroundControl .plan of (command, east m, north m, up m, param2) around the default
-    home, frame GLOBAL_RELATIVE_ALT (3); DO_CHANGE_SPEED's param2 is the speed."""
+    home, frame GLOBAL_RELATIVE_ALT (3); DO_CHANGE_SPEED's param2 is the speed. ``yaw_deg``
+    is every navigation item's param4 (compass degrees; None: keep the heading)."""
     out = []
     for i, (command, east, north, up, param2) in enumerate(items):
         geo = LTP.to_geo((east, north, 0.0))
@@ -80,7 +86,7 @@ def write_plan(path: Path, items: Sequence[tuple[int, float, float, float, float
             params = [1.0, param2, -1.0, 0.0, 0.0, 0.0, 0.0]
             frame = 2
         else:
-            params = [0.0, 0.0, 0.0, None, geo.lat_deg, geo.lon_deg, up]
+            params = [0.0, 0.0, 0.0, yaw_deg, geo.lat_deg, geo.lon_deg, up]
             frame = 3
         out.append(
             {
@@ -111,11 +117,14 @@ def write_plan(path: Path, items: Sequence[tuple[int, float, float, float, float
 
 
 def fly_scenario(
-    tmp: Path, items: Sequence[tuple[int, float, float, float, float]], *extra: str
+    tmp: Path,
+    items: Sequence[tuple[int, float, float, float, float]],
+    *extra: str,
+    yaw_deg: float | None = None,
 ) -> tuple[FlyRun, TruthTrack, list[tuple[float, str]]]:
     """``mars-sitl fly PLAN --gusts calm EXTRA``: the run, the true track and the FCU's
     STATUSTEXTs (with their sim times) from its log."""
-    plan = write_plan(tmp / "scenario.plan", items)
+    plan = write_plan(tmp / "scenario.plan", items, yaw_deg=yaw_deg)
     run = fly(tmp, "feso", str(plan), "--gusts=calm", *extra)
     log_path = run.report.get("log_path")
     assert log_path, f"no log in the report (exit {run.returncode}):\n{run.stdout}\n{run.stderr}"
@@ -204,8 +213,49 @@ IN_FLIGHT_FLAGS = (
     | EstimatorFlags.POS_HORIZ_REL
     | EstimatorFlags.POS_VERT_AGL
 )
-# levelling (EKF2_ALIGN_T) and settling (fcu.estimation.onboard.SETTLE_S): ~2 s of sim time
-READY_BY_S = 5.0
+# levelling (EKF2_ALIGN_T) and settling (fcu.estimation.onboard.SETTLE_S): 3 s of sim time,
+# and 2 s for the ground station's first look
+READY_BY_S = 6.0
+
+
+# A take-off with a heading, from the pad's east-facing start: yaw 0 (north) is QGC's default
+# in a WPL file and MAVSDK's goto, a 90 deg turn in the climb, most of it below the
+# odometry's floor, on the heading the estimator kept on the pad. The climb and turn need
+# almost no tilt in calm air (measured: 1.7 deg on the estimator, 0.5 deg on the ideal
+# navigation); 5 deg is far under the 55 deg at which the vehicle rolled over when its
+# heading was 12 deg uncertain at lift-off. The leg north that follows pitches 16 deg on
+# either navigation, so the limit holds until the take-off's altitude is reached.
+TURN_TILT_MAX_DEG = 5.0
+TURN_HEADING_TOL_DEG = 3.0  # the mission's heading, held after the climb (measured: 0.1 deg)
+TURN_ALT_M = 3.0
+
+
+def test_a_turn_to_north_in_the_take_off_climb_is_flown_level(tmp_path: Path) -> None:
+    items = [
+        (TAKEOFF, 0.0, 0.0, TURN_ALT_M, 0.0),
+        (WAYPOINT, 0.0, 2.0, TURN_ALT_M, 0.0),
+        (LAND, 0.0, 2.0, 0.0, 0.0),
+    ]
+    run, truth, _ = fly_scenario(tmp_path, items, yaw_deg=0.0)
+    assert run.returncode == 0, f"exit {run.returncode}:\n{run.stdout}\n{run.stderr}"
+    report = run.report
+    reached = (report.get("mission_items_reached"), report.get("mission_items_total"))
+    assert reached == (3, 3) and report.get("landed"), report
+    lift_off = truth.lift_off_s()
+    climb = []
+    for s in truth.between(lift_off, truth.times[-1]):  # bounded: the logged flight
+        if s.pos_enu_m[2] > TURN_ALT_M - 0.05:
+            break
+        climb.append(s)
+    assert climb and climb[-1].pos_enu_m[2] > TURN_ALT_M - 0.1, "the climb never ended"
+    tilt = math.degrees(max(max(abs(s.euler_rad[0]), abs(s.euler_rad[1])) for s in climb))
+    assert tilt < TURN_TILT_MAX_DEG, f"true tilt in the climb and turn {tilt:.1f} deg"
+    # ENU yaw 90 deg is north: the heading at the waypoint, the turn done
+    at_waypoint = [s for s in truth.between(climb[-1].t_s, truth.times[-1]) if s.pos_enu_m[1] > 1.9]
+    assert at_waypoint, "the vehicle never reached the waypoint 2 m north"
+    heading_err = abs(math.degrees(at_waypoint[0].euler_rad[2]) - 90.0)
+    assert heading_err < TURN_HEADING_TOL_DEG, f"heading off north by {heading_err:.1f} deg"
+    assert_soft_touchdown(truth, lift_off + 1.0, "turned take-off")
 
 
 def sim_time_s(gcs: GroundStation) -> float:

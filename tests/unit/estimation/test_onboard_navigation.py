@@ -21,6 +21,7 @@ from sitl.onboard_navigation import fly_on_truth
 
 RATE_HZ = 400.0
 IDLE = ActuatorCommands(0.0, 0.0, 0.0, 0.0)
+READY_S = EkfParams().align_time_s + SETTLE_S  # levelled and settled on the pad
 HOP = (  # up to 3 m, 2 m east, down onto the ground and rest there
     Waypoint((0.0, 0.0, 3.0), hold_s=1.0),
     Waypoint((2.0, 0.0, 3.0), hold_s=1.0),
@@ -56,11 +57,11 @@ def fly(observations: tuple[Observation, ...], pad_s: float) -> tuple[OnboardNav
 
 
 def test_ready_only_after_levelling_and_settling_with_the_reason_before():
-    observations = hop(3.0)
+    observations = hop(READY_S + 1.0)
     nav = OnboardNavigation(EkfParams(), VehicleParams().gravity_mps2)
     assert not nav.ready and "not aligned" in nav.reason
     ready_at = None
-    for k, obs in enumerate(observations[: round(3.0 * RATE_HZ)]):
+    for k, obs in enumerate(observations[: round((READY_S + 1.0) * RATE_HZ)]):
         nav.imu(obs.imu)
         if nav.ready and ready_at is None:
             ready_at = k / RATE_HZ
@@ -75,9 +76,9 @@ def test_ready_only_after_levelling_and_settling_with_the_reason_before():
 def test_the_flight_is_the_same_however_long_the_vehicle_waited_on_the_pad():
     """The estimator holds once ready, so the pad wait (the wall clock decides it in a SITL
     run) changes no estimate of the flight: bit for bit, for the same seed."""
-    # ready at 2 s: a hold of a step or two, shorter than the pad fusion's period and the
+    # ready at READY_S: a hold of a step or two, shorter than the pad fusion's period and the
     # fusion horizon's lag (EKF2_DELAY_MAX 200 ms), and one far longer
-    short, long_ = (fly(hop(pad), pad)[1] for pad in (2.0075, 4.75))
+    short, long_ = (fly(hop(pad), pad)[1] for pad in (READY_S + 0.0075, READY_S + 2.75))
     assert len(short) == len(long_)
     for (k, a, _), (_, b, _) in zip(short, long_, strict=True):
         assert (a.pos_enu_m, a.vel_enu_mps, a.euler_rad) == (
@@ -90,7 +91,7 @@ def test_the_flight_is_the_same_however_long_the_vehicle_waited_on_the_pad():
 def test_after_the_touchdown_the_estimate_rests_with_the_vehicle():
     """On the ground below the rangefinder's minimum and the odometry's floor, the rest
     detector's zero-velocity fusion holds the estimate: it neither drifts nor runs away."""
-    nav, flight = fly(hop(2.5), 2.5)
+    nav, flight = fly(hop(READY_S + 0.5), READY_S + 0.5)
     assert nav.at_rest
     last_s = [(e, t) for k, e, t in flight if k >= len(flight) - round(3.0 * RATE_HZ)]
     drift = np.array([e.pos_enu_m for e, _ in last_s])
