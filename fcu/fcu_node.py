@@ -35,6 +35,7 @@ from fcu.estimation.onboard import NAV_SOURCES, OnboardNavigation
 from fcu.fcu_params import NAV_ACTION_LAND, FcuParams, controller_name
 from fcu.health.failure_injection import FailureInjector, failure_rng
 from fcu.mission.failsafe import LinkWatch, NavWatch
+from fcu.mission.fence.fence_params import GeofenceParams
 from fcu.mission.flight_modes import FlightMode
 from fcu.mission.nav_params import NavParams
 from fcu.mission.navigator import (
@@ -137,7 +138,7 @@ class FcuNode:
         # fix blended with the inertial path): the gains profile of fcu.control.flat_gains
         gains = estimator_navigation_gains(FlatGains()) if nav_source == "ekf" else FlatGains()
         self.params = ParameterServer(
-            [fcu_params, VehicleParams(), gains, NavParams(), EkfParams()],
+            [fcu_params, VehicleParams(), gains, NavParams(), EkfParams(), GeofenceParams()],
             guard=flight_guard(self),
         )
         self.nav_source = nav_source

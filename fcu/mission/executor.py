@@ -13,6 +13,16 @@ Supported items (``fcu.mission.items.SUPPORTED_COMMANDS``):
 - DO_CHANGE_SPEED: param2 cruise speed (m/s) for the following legs; -1 no change, -2 back to
   NAV_SPEED.
 - DO_JUMP: go to item param1, param2 times (counted per jump item), then carry on.
+- NAV_LOITER_UNLIM: fly to the point and stay there until another mode or item is chosen.
+- NAV_LOITER_TURNS: fly to the circle of radius |param3| about the point (positive:
+  clockwise), fly param1 turns on it (:mod:`fcu.mission.orbit`), reached back at its entry.
+- NAV_DELAY: stay where the vehicle is for param1 seconds.
+- CONDITION_YAW: turn in place to param1 deg (param4 1: by param1 deg, param3 the direction:
+  1 clockwise, -1 counter-clockwise, 0 the short way), at most at param2 deg/s.
+- DO_SET_ROI_LOCATION / DO_SET_ROI_NONE: the legs that follow end facing the point (the
+  vehicle has no gimbal: it yaws), until the ROI is cleared; it overrides a waypoint's yaw.
+- DO_SET_HOME: param1 1 the point below the vehicle, 0 the item's position becomes home
+  (:class:`HomeChanged`), where returns go; the local frame's origin stays at launch.
 
 An item is *reached* when its trajectory has arrived and the navigation position is within the
 acceptance radius (3D) of its point; only then :class:`ItemReached` is reported and the hold
@@ -48,6 +58,7 @@ from fcu.mission.flight_tasks import (
 )
 from fcu.mission.items import GLOBAL_FRAMES, MissionItem
 from fcu.mission.nav_params import NavParams
+from fcu.mission.orbit import orbit_task, turn_steps
 from sim_bridge.common.frames import euler_ned_frd_to_enu_flu
 from sim_bridge.common.geodesy import GeoPoint, LocalTangentPlane
 from sim_bridge.common.state import Vec3, VehicleState
@@ -64,7 +75,28 @@ _LAND = mavlink2.MAV_CMD_NAV_LAND
 _RTL = mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH
 _CHANGE_SPEED = mavlink2.MAV_CMD_DO_CHANGE_SPEED
 _JUMP = mavlink2.MAV_CMD_DO_JUMP
-_NAV_COMMANDS = frozenset({_TAKEOFF, _WAYPOINT, _LOITER_TIME, _LAND, _RTL})
+_LOITER_UNLIM = mavlink2.MAV_CMD_NAV_LOITER_UNLIM
+_LOITER_TURNS = mavlink2.MAV_CMD_NAV_LOITER_TURNS
+_DELAY = mavlink2.MAV_CMD_NAV_DELAY
+_CONDITION_YAW = mavlink2.MAV_CMD_CONDITION_YAW
+_ROI = mavlink2.MAV_CMD_DO_SET_ROI_LOCATION
+_ROI_NONE = mavlink2.MAV_CMD_DO_SET_ROI_NONE
+_SET_HOME = mavlink2.MAV_CMD_DO_SET_HOME
+_NAV_COMMANDS = frozenset(
+    {
+        _TAKEOFF,
+        _WAYPOINT,
+        _LOITER_TIME,
+        _LAND,
+        _RTL,
+        _LOITER_UNLIM,
+        _LOITER_TURNS,
+        _DELAY,
+        _CONDITION_YAW,
+    }
+)
+# Nearer than this (m) to the ROI horizontally, a bearing to it means nothing: yaw is kept.
+ROI_MIN_DISTANCE_M = 1.0
 _SPEED_NO_CHANGE = -1.0
 _SPEED_DEFAULT = -2.0
 
@@ -91,7 +123,20 @@ class StatusText:
     text: str
 
 
-NavEvent = ItemReached | CurrentChanged | StatusText
+@dataclass(frozen=True, slots=True)
+class HomeChanged:
+    """DO_SET_HOME: home (where returns go) is now ``pos_enu_m``, on the ground."""
+
+    pos_enu_m: Vec3
+
+
+NavEvent = ItemReached | CurrentChanged | StatusText | HomeChanged
+
+
+def home_destination(pos_enu_m: Vec3) -> Vec3:
+    """The default return destination: home at the ENU origin, whatever the position."""
+    del pos_enu_m
+    return (0.0, 0.0, 0.0)
 
 
 def yaw_enu_from_mission_deg(yaw_ned_deg: float) -> float | None:
@@ -188,6 +233,9 @@ class MissionExecutor:
         self._replan = False
         self._events: list[NavEvent] = []
         self.last_reference: FlatReference | None = None
+        self._roi_enu_m: Vec3 | None = None  # DO_SET_ROI_LOCATION in force
+        # where a return goes from a position (the navigator's: home or the nearest rally)
+        self.return_destination: Callable[[Vec3], Vec3] = home_destination
 
     # -- state --------------------------------------------------------------------------------
 
@@ -217,8 +265,14 @@ class MissionExecutor:
         self.finished = False
         self._speed_mps = None
         self._jumps_done.clear()
+        self._roi_enu_m = None
         self._phase = _Phase.IDLE
         self._plan = None
+
+    @property
+    def roi_enu_m(self) -> Vec3 | None:
+        """The region of interest in force (DO_SET_ROI_LOCATION), None without one."""
+        return self._roi_enu_m
 
     def reset_progress(self) -> None:
         """Fresh jump counters, and a completed mission becomes flyable again (current kept)."""
@@ -359,6 +413,15 @@ class MissionExecutor:
             if item.command == _CHANGE_SPEED:
                 self._change_speed(item.param2)
                 next_seq = self.current_seq + 1
+            elif item.command == _ROI:
+                self._roi_enu_m = item_position_enu(item, self.ltp)
+                next_seq = self.current_seq + 1
+            elif item.command == _ROI_NONE:
+                self._roi_enu_m = None
+                next_seq = self.current_seq + 1
+            elif item.command == _SET_HOME:
+                self._set_home(item, start)
+                next_seq = self.current_seq + 1
             elif item.command == _JUMP:
                 done = self._jumps_done.get(item.seq, 0)
                 if done < int(item.param2):
@@ -380,6 +443,29 @@ class MissionExecutor:
         )
         self._land_at_end(t_s, start)
         return None
+
+    def _set_home(self, item: MissionItem, start: FlatReference) -> None:
+        here = start.pos_enu_m
+        point = here if item.param1 == 1.0 else item_position_enu(item, self.ltp) or here
+        home = (point[0], point[1], self.ground_alt_enu_m)
+        self._events.append(HomeChanged(home))
+        self._events.append(
+            StatusText(
+                mavlink2.MAV_SEVERITY_INFO,
+                f"home set by item {item.seq}: {home[0]:.1f} m east, {home[1]:.1f} m north",
+            )
+        )
+
+    def _facing(self, goal_enu_m: Vec3, yaw_rad: float | None) -> float | None:
+        """The yaw to end a leg at ``goal_enu_m`` with: facing the ROI if one is in force
+        (and not right below it), else ``yaw_rad``."""
+        roi = self._roi_enu_m
+        if roi is None:
+            return yaw_rad
+        east, north = roi[0] - goal_enu_m[0], roi[1] - goal_enu_m[1]
+        if math.hypot(east, north) < ROI_MIN_DISTANCE_M:
+            return yaw_rad
+        return math.atan2(north, east)
 
     def _change_speed(self, speed_mps: float) -> None:
         if speed_mps == _SPEED_NO_CHANGE:
@@ -417,17 +503,41 @@ class MissionExecutor:
                 ),
                 _Target(goal, params.acceptance_radius_m, 0.0),
             )
-        elif item.command in (_WAYPOINT, _LOITER_TIME):
+        elif item.command in (_WAYPOINT, _LOITER_TIME, _LOITER_UNLIM):
             goal = item_position_enu(item, self.ltp) or here
+            hold = max(item.param1, 0.0)
             if item.command == _WAYPOINT:
                 radius = item.param2 if item.param2 > 0.0 else params.acceptance_radius_m
-            else:
+            elif item.command == _LOITER_TIME:
                 radius, yaw = params.acceptance_radius_m, None
+            else:
+                radius, hold = params.acceptance_radius_m, math.inf
+            yaw = self._facing(goal, yaw)
             self._go(
                 t_s,
                 start,
                 (brake, lambda t0, ref: goto_task(t0, ref, goal, yaw, self.speed_mps, params)),
-                _Target(goal, radius, max(item.param1, 0.0)),
+                _Target(goal, radius, hold),
+            )
+        elif item.command == _LOITER_TURNS:
+            self._loiter_turns(t_s, start, item)
+        elif item.command == _DELAY:
+            # anywhere the brake stops counts: the delay is a wait, not a place
+            facing = self._facing(here, None)
+            steps = [brake]
+            if facing is not None:
+                steps.append(
+                    lambda t0, ref: goto_task(
+                        t0, ref, ref.pos_enu_m, facing, self.speed_mps, params
+                    )
+                )
+            self._go(t_s, start, steps, _Target(here, math.inf, max(item.param1, 0.0)))
+        elif item.command == _CONDITION_YAW:
+            self._go(
+                t_s,
+                start,
+                [brake, *turn_steps(item.params(), params)],
+                _Target(here, math.inf, 0.0),
             )
         elif item.command == _LAND:
             steps: list[Step] = [brake]
@@ -443,9 +553,35 @@ class MissionExecutor:
         elif item.command == _RTL:
             self._land(t_s, start, self.return_steps(), seq)
 
+    def _loiter_turns(self, t_s: float, start: FlatReference, item: MissionItem) -> None:
+        params = self.params
+        here = start.pos_enu_m
+        centre = item_position_enu(item, self.ltp) or here
+        radius = abs(item.param3)
+        clockwise = item.param3 >= 0.0
+        if radius <= params.acceptance_radius_m or item.param1 == 0.0:
+            entry = centre  # no circle to fly: the point itself
+        else:
+            entry = (centre[0] + radius, centre[1], centre[2])
+        yaw = self._facing(entry, None)
+        steps: list[Step] = [
+            brake_step(params),
+            lambda t0, ref: goto_task(t0, ref, entry, yaw, self.speed_mps, params),
+        ]
+        if entry is not centre:
+            steps.append(
+                lambda t0, ref: orbit_task(
+                    t0, ref, centre, item.param1, clockwise, self.speed_mps, params
+                )
+            )
+        # reached where the circles end (the entry point, or near it for a fraction of a turn)
+        self._go(t_s, start, steps, _Target(entry, math.inf, 0.0))
+
     def return_steps(self) -> list[Step]:
         """The steps of a return at the mission's cruise speed."""
-        return return_to_launch_steps(self.params, self.ground_alt_enu_m, lambda: self.speed_mps)
+        return return_to_launch_steps(
+            self.params, self.ground_alt_enu_m, lambda: self.speed_mps, self.return_destination
+        )
 
     def _land_step(self) -> Step:
         ground = self.ground_alt_enu_m
@@ -475,11 +611,17 @@ class MissionExecutor:
 
 
 def return_to_launch_steps(
-    params: NavParams, ground_alt_enu_m: float, speed_mps: Callable[[], float]
+    params: NavParams,
+    ground_alt_enu_m: float,
+    speed_mps: Callable[[], float],
+    destination: Callable[[Vec3], Vec3] = home_destination,
 ) -> list[Step]:
-    """Brake, climb to max(current, NAV_RTL_ALT above home), fly home at that altitude, land.
+    """Brake, climb to max(current, NAV_RTL_ALT above home), fly to the destination at that
+    altitude, land.
 
-    Home is the ENU origin; ``speed_mps`` gives the cruise speed when each leg is planned.
+    ``destination`` gives where to land from the position the climb ended at (home, the ENU
+    origin, by default; the navigator's picks the nearest rally point); ``speed_mps`` gives
+    the cruise speed when each leg is planned.
     """
 
     def climb(t0_s: float, ref: FlatReference) -> FlightTask:
@@ -488,7 +630,8 @@ def return_to_launch_steps(
         return goto_task(t0_s, ref, (x, y, alt), None, speed_mps(), params)
 
     def home(t0_s: float, ref: FlatReference) -> FlightTask:
-        return goto_task(t0_s, ref, (0.0, 0.0, ref.pos_enu_m[2]), None, speed_mps(), params)
+        east, north, _ = destination(ref.pos_enu_m)
+        return goto_task(t0_s, ref, (east, north, ref.pos_enu_m[2]), None, speed_mps(), params)
 
     def land(t0_s: float, ref: FlatReference) -> FlightTask:
         return LandTask(t0_s, ref, ground_alt_enu_m, params)

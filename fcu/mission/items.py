@@ -37,14 +37,41 @@ POSITIONAL_COMMANDS = frozenset(
     {
         mavlink2.MAV_CMD_NAV_WAYPOINT,
         mavlink2.MAV_CMD_NAV_LOITER_TIME,
+        mavlink2.MAV_CMD_NAV_LOITER_UNLIM,
+        mavlink2.MAV_CMD_NAV_LOITER_TURNS,
         mavlink2.MAV_CMD_NAV_LAND,
         mavlink2.MAV_CMD_NAV_TAKEOFF,
+        mavlink2.MAV_CMD_DO_SET_ROI_LOCATION,
     }
 )
 SUPPORTED_COMMANDS = POSITIONAL_COMMANDS | {
     mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    mavlink2.MAV_CMD_NAV_DELAY,
     mavlink2.MAV_CMD_DO_CHANGE_SPEED,
     mavlink2.MAV_CMD_DO_JUMP,
+    mavlink2.MAV_CMD_DO_SET_ROI_NONE,
+    mavlink2.MAV_CMD_DO_SET_HOME,
+    mavlink2.MAV_CMD_CONDITION_YAW,
+}
+
+# Commands a PX4 multicopter plan may hold that mean nothing for this vehicle, and why; they
+# are refused naming the item (the others not in SUPPORTED_COMMANDS are refused as unknown).
+MEANINGLESS_COMMANDS = {
+    mavlink2.MAV_CMD_DO_SET_SERVO: "this vehicle has no servo outputs for a mission",
+    mavlink2.MAV_CMD_DO_SET_RELAY: "this vehicle has no relays",
+    mavlink2.MAV_CMD_DO_DIGICAM_CONTROL: "this vehicle has no mission camera",
+    mavlink2.MAV_CMD_DO_SET_CAM_TRIGG_DIST: "this vehicle has no mission camera",
+    mavlink2.MAV_CMD_IMAGE_START_CAPTURE: "this vehicle has no mission camera",
+    mavlink2.MAV_CMD_VIDEO_START_CAPTURE: "this vehicle has no mission camera",
+    mavlink2.MAV_CMD_DO_MOUNT_CONTROL: "this vehicle has no gimbal",
+    mavlink2.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: "this vehicle has no gimbal",
+    mavlink2.MAV_CMD_DO_VTOL_TRANSITION: "this vehicle is no VTOL",
+    mavlink2.MAV_CMD_NAV_VTOL_TAKEOFF: "this vehicle is no VTOL",
+    mavlink2.MAV_CMD_NAV_VTOL_LAND: "this vehicle is no VTOL",
+    mavlink2.MAV_CMD_DO_LAND_START: "this vehicle has no fixed-wing landing sequence",
+    mavlink2.MAV_CMD_DO_PARACHUTE: "this vehicle carries no parachute (Mars' air is too thin)",
+    mavlink2.MAV_CMD_DO_GRIPPER: "this vehicle has no gripper",
+    mavlink2.MAV_CMD_DO_WINCH: "this vehicle has no winch",
 }
 
 _INVALID_PARAM = (
@@ -174,6 +201,31 @@ _PARAM_RULES: dict[int, tuple[_ParamRule, _ParamRule, _ParamRule, _ParamRule]] =
         _YAW,
     ),
     mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH: (_ANY, _ANY, _ANY, _ANY),
+    mavlink2.MAV_CMD_NAV_LOITER_UNLIM: (_ANY, _ANY, _ParamRule("loiter radius"), _YAW),
+    # p3 radius: its sign is the direction (positive clockwise); 0 holds at the point
+    mavlink2.MAV_CMD_NAV_LOITER_TURNS: (
+        _ParamRule("turns", min_value=0.0),
+        _ANY,
+        _ParamRule("loiter radius"),
+        _ANY,
+    ),
+    # p1 -1 waits for a time of day (p2-p4), checked separately: this vehicle has no UTC clock
+    mavlink2.MAV_CMD_NAV_DELAY: (_ParamRule("delay", min_value=0.0), _ANY, _ANY, _ANY),
+    mavlink2.MAV_CMD_CONDITION_YAW: (
+        _ParamRule("target angle"),
+        _ParamRule("angular speed", min_value=0.0),
+        _ParamRule("direction", min_value=-1.0, integer=True),
+        _ParamRule("relative flag", min_value=0.0, integer=True),
+    ),
+    # ROI p1 is the gimbal device id: no gimbal, the whole vehicle yaws to face the point
+    mavlink2.MAV_CMD_DO_SET_ROI_LOCATION: (_ANY, _ANY, _ANY, _ANY),
+    mavlink2.MAV_CMD_DO_SET_ROI_NONE: (_ANY, _ANY, _ANY, _ANY),
+    mavlink2.MAV_CMD_DO_SET_HOME: (
+        _ParamRule("use-current flag", min_value=0.0, integer=True),
+        _ANY,
+        _ANY,
+        _ANY,
+    ),
     mavlink2.MAV_CMD_DO_CHANGE_SPEED: (
         _ParamRule("speed type", min_value=0.0, integer=True),
         # -1 = no change, -2 = return to the default speed (common.xml MAV_CMD_DO_CHANGE_SPEED)
@@ -226,10 +278,22 @@ def _validate_item(index: int, item: MissionItem, count: int) -> MissionResult:
             mavlink2.MAV_MISSION_UNSUPPORTED_FRAME,
             f"item {index}: frame {item.frame} is not supported",
         )
+    if item.command in MEANINGLESS_COMMANDS:
+        return MissionResult(
+            mavlink2.MAV_MISSION_UNSUPPORTED,
+            f"item {index}: command {item.command} is refused: "
+            f"{MEANINGLESS_COMMANDS[item.command]}",
+        )
     if item.command not in SUPPORTED_COMMANDS:
         return MissionResult(
             mavlink2.MAV_MISSION_UNSUPPORTED,
             f"item {index}: command {item.command} is not supported",
+        )
+    if item.command == mavlink2.MAV_CMD_NAV_DELAY and item.param1 == -1.0:
+        return MissionResult(
+            mavlink2.MAV_MISSION_INVALID_PARAM1,
+            f"item {index}: param1 delay -1 waits for a time of day, and this vehicle has no"
+            " UTC clock (give the delay in seconds)",
         )
     for number, (value, rule) in enumerate(zip(item.params(), _PARAM_RULES[item.command]), start=1):
         problem = _param_problem(value, rule)
@@ -241,8 +305,33 @@ def _validate_item(index: int, item: MissionItem, count: int) -> MissionResult:
         result = _validate_jump(index, item, count)
         if not result.accepted:
             return result
-    if item.command in POSITIONAL_COMMANDS:
-        return _validate_position(index, item)
+    if item.command == mavlink2.MAV_CMD_CONDITION_YAW:
+        result = _validate_condition_yaw(index, item)
+        if not result.accepted:
+            return result
+    if item.command in POSITIONAL_COMMANDS or (
+        item.command == mavlink2.MAV_CMD_DO_SET_HOME and item.param1 == 0.0
+    ):
+        return validate_position(index, item)
+    return ACCEPTED
+
+
+def _validate_condition_yaw(index: int, item: MissionItem) -> MissionResult:
+    if item.param3 > 1.0:
+        return MissionResult(
+            mavlink2.MAV_MISSION_INVALID_PARAM3,
+            f"item {index}: param3 direction {item.param3:g} must be -1, 0 or 1",
+        )
+    if item.param4 > 1.0:
+        return MissionResult(
+            mavlink2.MAV_MISSION_INVALID_PARAM4,
+            f"item {index}: param4 relative flag {item.param4:g} must be 0 or 1",
+        )
+    if item.param4 == 0.0 and not 0.0 <= item.param1 <= 360.0:
+        return MissionResult(
+            mavlink2.MAV_MISSION_INVALID_PARAM1,
+            f"item {index}: param1 absolute heading {item.param1:g} deg must be in 0..360",
+        )
     return ACCEPTED
 
 
@@ -280,7 +369,8 @@ def _validate_jump(index: int, item: MissionItem, count: int) -> MissionResult:
     return ACCEPTED
 
 
-def _validate_position(index: int, item: MissionItem) -> MissionResult:
+def validate_position(index: int, item: MissionItem) -> MissionResult:
+    """Check the position of an item that needs one (any mission type); ``index`` names it."""
     if item.frame == mavlink2.MAV_FRAME_MISSION:
         # frame MISSION is for items without a position (§2.6); a waypoint there has no meaning
         return MissionResult(

@@ -18,12 +18,20 @@ Behaviour, after PX4's:
 - A landing ends at touchdown (landed detector): ``request_disarm`` is set once and the
   reference holds the ground point until the app disarms; the mode stays what it was.
 
+- Geofence (:mod:`fcu.mission.fence`): every step in the air the position is checked
+  against the uploaded fence and the GF_* limits; a breach is said once (STATUSTEXT) and acted
+  on as GF_ACTION says (warn, hold, return, land). A mission is checked against the fence
+  before it may replace the active one (:meth:`Navigator.check_mission`).
+- A return (RTL mode, or a mission's NAV_RETURN_TO_LAUNCH) goes to the nearest of home and the
+  rally points, horizontally from where its climb ends, and lands there (PX4's RTL_TYPE 0).
+
 Yaw is ENU (rad from east, counter-clockwise) everywhere here; the app converts MAVLink's.
 Time is the simulated time passed in, never the wall clock.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -32,12 +40,23 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fcu.guidance.reference import FlatReference
 from fcu.mission.executor import (
     CurrentChanged,
+    HomeChanged,
     ItemReached,
     MissionExecutor,
     NavEvent,
     StatusText,
     return_to_launch_steps,
 )
+from fcu.mission.fence.checks import check_mission
+from fcu.mission.fence.fence_items import Fence, fence_from_items, rally_points_enu
+from fcu.mission.fence.fence_params import (
+    GF_ACTION_HOLD,
+    GF_ACTION_NONE,
+    GF_ACTION_RETURN,
+    GF_ACTION_WARN,
+    GeofenceParams,
+)
+from fcu.mission.fence.monitor import Breach, FenceMonitor
 from fcu.mission.flight_modes import FlightMode
 from fcu.mission.flight_tasks import (
     FlightTask,
@@ -50,7 +69,7 @@ from fcu.mission.flight_tasks import (
     still,
     takeoff_task,
 )
-from fcu.mission.items import MissionItem
+from fcu.mission.items import MissionItem, MissionResult
 from fcu.mission.landing_detector import LandingDetector
 from fcu.mission.nav_params import NavParams
 from sim_bridge.common.fast_init import fast_init
@@ -59,6 +78,7 @@ from sim_bridge.common.state import Vec3, VehicleState
 
 __all__ = [
     "CurrentChanged",
+    "HomeChanged",
     "ItemReached",
     "NavEvent",
     "Navigator",
@@ -114,6 +134,10 @@ class Navigator:
         self._detector = LandingDetector(ground_alt_enu_m, params.land_time_s)
         self._events: list[NavEvent] = []
         self._was_armed = False
+        self.fence_params = GeofenceParams()  # replaceable, as ``params``
+        self.fence_monitor = FenceMonitor()
+        self.rally_points_enu: tuple[Vec3, ...] = ()
+        self.home_enu_m: Vec3 = (0.0, 0.0, ground_alt_enu_m)  # where returns go (DO_SET_HOME)
 
     # -- state --------------------------------------------------------------------------------
 
@@ -143,11 +167,45 @@ class Navigator:
             if items
             else None
         )
+        if self._executor is not None:
+            self._executor.return_destination = self.return_destination
         if flying_mission:
             self._start_plan(t_s, nav, FlightMode.HOLD, [brake_step(self.params)])
             self._events.append(
                 StatusText(mavlink2.MAV_SEVERITY_WARNING, "mission replaced in flight: holding")
             )
+
+    def set_fence(self, items: Sequence[MissionItem]) -> None:
+        """Make the validated FENCE items the fence (none: no fence); a breach in progress is
+        forgotten, so a new fence that the vehicle is outside of is reported at once."""
+        self.fence_monitor.fence = fence_from_items(items, self.ltp) if items else Fence()
+        self.fence_monitor.reset()
+
+    def set_rally_points(self, items: Sequence[MissionItem]) -> None:
+        """Make the validated RALLY items the rally points returns may go to."""
+        self.rally_points_enu = rally_points_enu(items, self.ltp)
+
+    def check_mission(self, items: Sequence[MissionItem]) -> MissionResult:
+        """Does the mission's path stay inside the fence (GF_MARGIN to spare)?"""
+        return check_mission(
+            items,
+            self.fence_monitor.fence,
+            self.fence_params,
+            self.ltp,
+            self.home_enu_m,
+            self.ground_alt_enu_m,
+        )
+
+    def return_destination(self, pos_enu_m: Vec3) -> Vec3:
+        """Where a return from ``pos_enu_m`` lands: the horizontally nearest of home and the
+        rally points (home wins a tie)."""
+        best = self.home_enu_m
+        best_m = math.hypot(best[0] - pos_enu_m[0], best[1] - pos_enu_m[1])
+        for point in self.rally_points_enu:
+            distance = math.hypot(point[0] - pos_enu_m[0], point[1] - pos_enu_m[1])
+            if distance < best_m:
+                best, best_m = point, distance
+        return best
 
     def set_mission_current(self, seq: int) -> str | None:
         """Make ``seq`` the current item; None, or why not."""
@@ -191,7 +249,9 @@ class Navigator:
             self._start_mission(t_s, nav, on_ground=False)
         elif mode is FlightMode.RTL:
             params = self.params
-            steps = return_to_launch_steps(params, self.ground_alt_enu_m, lambda: params.speed_mps)
+            steps = return_to_launch_steps(
+                params, self.ground_alt_enu_m, lambda: params.speed_mps, self.return_destination
+            )
             self._start_plan(t_s, nav, mode, steps)
         elif mode is FlightMode.LAND:
             self._start_plan(t_s, nav, mode, [brake_step(self.params), self._land_step()])
@@ -243,6 +303,7 @@ class Navigator:
 
     def on_disarmed(self) -> None:
         """Disarmed: idle on the ground; the mission keeps its current item."""
+        self.fence_monitor.reset()
         self._on_ground = True
         self._ground_ref = None
         self._plan = None
@@ -267,6 +328,11 @@ class Navigator:
             reference = self._ground_ref
             landed_state = LANDED_ON_GROUND
         else:
+            breach = self.fence_monitor.check(
+                t_s, nav.pos_enu_m, self.fence_params, self.home_enu_m
+            )
+            if breach is not None:
+                self._on_breach(t_s, nav, breach)
             landed = self._detector.update(t_s, nav)
             if self._mode is FlightMode.MISSION and self._executor is not None:
                 reference, events = self._executor.update(t_s, nav, landed=landed)
@@ -300,6 +366,9 @@ class Navigator:
         self._events.clear()
         if self._executor is not None:
             events = events + self._executor.take_events()
+        for event in events:
+            if isinstance(event, HomeChanged):
+                self.home_enu_m = event.pos_enu_m
         return NavigatorOutput(
             reference=reference,
             mode=self._mode,
@@ -311,6 +380,25 @@ class Navigator:
         )
 
     # -- internals ----------------------------------------------------------------------------
+
+    def _on_breach(self, t_s: float, nav: VehicleState, breach: Breach) -> None:
+        """Say the breach and act on it as GF_ACTION says (PX4's numbering)."""
+        action = int(self.fence_params.action)
+        if action == GF_ACTION_NONE:
+            return
+        mode = {GF_ACTION_WARN: None, GF_ACTION_HOLD: FlightMode.HOLD}.get(action, FlightMode.LAND)
+        if action == GF_ACTION_RETURN:
+            mode = FlightMode.RTL
+        what = "warning only" if mode is None else f"{mode.name.lower()}"
+        self._events.append(
+            StatusText(
+                mavlink2.MAV_SEVERITY_CRITICAL, f"geofence breached: {breach.reason}: {what}"
+            )
+        )
+        if mode is not None:
+            refusal = self.request_mode(t_s, nav, mode, armed=True)
+            if refusal is not None:
+                self._events.append(StatusText(mavlink2.MAV_SEVERITY_CRITICAL, refusal))
 
     def _sync_params(self) -> None:
         self._detector.hold_s = self.params.land_time_s

@@ -13,16 +13,20 @@ Invariants:
 * One transaction at a time, with one partner (system id, component id). Another partner's
   mission messages are answered with ``MAV_MISSION_DENIED`` and do not disturb it; a new
   operation from the same partner supersedes its own unfinished one (the client has given up).
-* Only ``mission_type`` MISSION is stored; FENCE/RALLY requests get ``MAV_MISSION_UNSUPPORTED``.
+* Each ``mission_type`` (MISSION, FENCE, RALLY) is a plan of its own, uploaded, downloaded
+  and cleared on its own (``MISSION_CLEAR_ALL`` of type ALL clears the three), as PX4 keeps
+  them; each is checked by its validator before it replaces its plan. Other types get
+  ``MAV_MISSION_UNSUPPORTED``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.mission.items import DEFAULT_MAX_ITEMS, MissionItem, validate_mission
+from fcu.mission.items import DEFAULT_MAX_ITEMS, MissionItem, MissionResult, validate_mission
 
 # §2.6 "Timeouts / retries", PX4 row: re-request a missing item every 250 ms (the spec's plan-item
 # timeout) until the 5 s protocol timeout passes without one, i.e. 20 re-requests, then cancel.
@@ -40,6 +44,13 @@ CLIENT_RETRIES = 5
 DOWNLOAD_IDLE_TIMEOUT_S = DEFAULT_TIMEOUT_S * (CLIENT_RETRIES + 1)
 
 _MISSION = mavlink2.MAV_MISSION_TYPE_MISSION
+_FENCE = mavlink2.MAV_MISSION_TYPE_FENCE
+_RALLY = mavlink2.MAV_MISSION_TYPE_RALLY
+PLAN_TYPES = (_MISSION, _FENCE, _RALLY)
+_TYPE_NAMES = {_MISSION: "mission", _FENCE: "fence", _RALLY: "rally points"}
+
+# How a complete upload of one type is checked before it replaces that type's plan.
+Validator = Callable[[Sequence[MissionItem]], MissionResult]
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,6 +143,7 @@ class _Upload:
     items: tuple[MissionItem, ...]
     last_request_s: float
     retries: int = 0
+    mission_type: int = _MISSION
 
     @property
     def expected_seq(self) -> int:
@@ -143,6 +155,7 @@ class _Download:
     partner: Partner
     last_activity_s: float
     sent_last: bool = False  # the last item went out; only the client's ACK is missing
+    mission_type: int = _MISSION
 
 
 @dataclass(frozen=True, slots=True)
@@ -152,18 +165,41 @@ class _FinishedUpload:
     partner: Partner
     last_seq: int
     result: int
+    mission_type: int = _MISSION
 
 
 class MissionServer:
-    """The FCU side of the mission protocol for ``mission_type`` MISSION."""
+    """The FCU side of the mission protocol for the MISSION, FENCE and RALLY plans.
 
-    def __init__(self, *, max_items: int = DEFAULT_MAX_ITEMS) -> None:
+    ``validators`` check a complete upload of a type other than MISSION (without one, that
+    type is accepted as received); a MISSION upload passes
+    :func:`fcu.mission.items.validate_mission` and then ``mission_check`` (the FCU sets it to
+    the geofence's check), which may be replaced at any time.
+    """
+
+    def __init__(
+        self,
+        *,
+        max_items: int = DEFAULT_MAX_ITEMS,
+        validators: dict[int, Validator] | None = None,
+    ) -> None:
         self.max_items = max_items
-        self.mission: tuple[MissionItem, ...] = ()
+        self.plans: dict[int, tuple[MissionItem, ...]] = {kind: () for kind in PLAN_TYPES}
+        self.validators: dict[int, Validator] = dict(validators or {})
+        self.mission_check: Validator | None = None
         self.current_seq = 0
         self.counters = MissionCounters()
         self._transaction: _Upload | _Download | None = None
         self._finished: _FinishedUpload | None = None
+
+    @property
+    def mission(self) -> tuple[MissionItem, ...]:
+        """The active mission (``mission_type`` MISSION)."""
+        return self.plans[_MISSION]
+
+    @mission.setter
+    def mission(self, items: tuple[MissionItem, ...]) -> None:
+        self.plans[_MISSION] = items
 
     @property
     def busy(self) -> bool:
@@ -184,22 +220,27 @@ class MissionServer:
         refusal = self._refuse_other_partner(partner, mission_type)
         if refusal:
             return refusal
-        if mission_type != _MISSION:
+        if mission_type not in PLAN_TYPES:
             self.counters.uploads_rejected += 1
             return (SendAck(partner, mavlink2.MAV_MISSION_UNSUPPORTED, mission_type),)
         self._end_own_transaction()
         self._finished = None
         if count < 0:
             self.counters.uploads_rejected += 1
-            return (SendAck(partner, mavlink2.MAV_MISSION_ERROR),)
+            return (SendAck(partner, mavlink2.MAV_MISSION_ERROR, mission_type),)
         if count > self.max_items:
             self.counters.uploads_rejected += 1
-            return (SendAck(partner, mavlink2.MAV_MISSION_NO_SPACE),)
+            return (SendAck(partner, mavlink2.MAV_MISSION_NO_SPACE, mission_type),)
         if count == 0:
             self.counters.uploads_accepted += 1
-            return (SendAck(partner, mavlink2.MAV_MISSION_ACCEPTED), *self._activate(()))
-        self._transaction = _Upload(partner, count, (), last_request_s=now_s)
-        return (SendRequestInt(partner, 0),)
+            return (
+                SendAck(partner, mavlink2.MAV_MISSION_ACCEPTED, mission_type),
+                *self._activate((), mission_type),
+            )
+        self._transaction = _Upload(
+            partner, count, (), last_request_s=now_s, mission_type=mission_type
+        )
+        return (SendRequestInt(partner, 0, mission_type),)
 
     def on_item_int(
         self, now_s: float, partner: Partner, item: MissionItem
@@ -211,7 +252,8 @@ class MissionServer:
         if partner != upload.partner:
             self.counters.denied += 1
             return (SendAck(partner, mavlink2.MAV_MISSION_DENIED, item.mission_type),)
-        if item.mission_type != _MISSION:
+        kind = upload.mission_type
+        if item.mission_type != kind:
             # An error ACK ends the transfer on the client too (§2.6), so end ours.
             self._transaction = None
             self.counters.uploads_rejected += 1
@@ -221,31 +263,47 @@ class MissionServer:
             # Not a retry: the partner is alive, only a message was lost or duplicated.
             self.counters.rerequests += 1
             self._transaction = replace(upload, last_request_s=now_s)
-            return (SendRequestInt(partner, upload.expected_seq),)
+            return (SendRequestInt(partner, upload.expected_seq, kind),)
         items = (*upload.items, item)
         if len(items) < upload.count:
             self._transaction = replace(upload, items=items, last_request_s=now_s, retries=0)
-            return (SendRequestInt(partner, len(items)),)
-        return self._finish_upload(upload.partner, items)
+            return (SendRequestInt(partner, len(items), kind),)
+        return self._finish_upload(upload.partner, items, kind)
+
+    def validate(self, items: Sequence[MissionItem], mission_type: int) -> MissionResult:
+        """The verdict on a complete upload of ``mission_type``."""
+        if mission_type != _MISSION:
+            validator = self.validators.get(mission_type)
+            return validator(items) if validator is not None else validate_mission(())
+        result = validate_mission(items, max_items=self.max_items)
+        if result.accepted and self.mission_check is not None:
+            result = self.mission_check(items)
+        return result
 
     def _finish_upload(
-        self, partner: Partner, items: tuple[MissionItem, ...]
+        self, partner: Partner, items: tuple[MissionItem, ...], mission_type: int = _MISSION
     ) -> tuple[Outgoing, ...]:
         self._transaction = None
-        result = validate_mission(items, max_items=self.max_items)
-        self._finished = _FinishedUpload(partner, len(items) - 1, result.code)
-        ack = SendAck(partner, result.code)
+        result = self.validate(items, mission_type)
+        self._finished = _FinishedUpload(partner, len(items) - 1, result.code, mission_type)
+        ack = SendAck(partner, result.code, mission_type)
         if not result.accepted:
             self.counters.uploads_rejected += 1
-            return (ack, SendStatusText(f"mission rejected: {result.reason}"))
+            name = _TYPE_NAMES[mission_type]
+            return (ack, SendStatusText(f"{name} rejected: {result.reason}"))
         self.counters.uploads_accepted += 1
-        return (ack, *self._activate(items))
+        return (ack, *self._activate(items, mission_type))
 
     def _stray_item(self, partner: Partner, item: MissionItem) -> tuple[Outgoing, ...]:
         finished = self._finished
-        if finished and finished.partner == partner and finished.last_seq == item.seq:
+        if (
+            finished
+            and finished.partner == partner
+            and finished.last_seq == item.seq
+            and finished.mission_type == item.mission_type
+        ):
             # Our final ACK was lost and the client repeats its last item: answer again.
-            return (SendAck(partner, finished.result),)
+            return (SendAck(partner, finished.result, finished.mission_type),)
         self.counters.ignored += 1
         return ()
 
@@ -258,12 +316,13 @@ class MissionServer:
         refusal = self._refuse_other_partner(partner, mission_type)
         if refusal:
             return refusal
-        if mission_type != _MISSION:
+        if mission_type not in PLAN_TYPES:
             return (SendAck(partner, mavlink2.MAV_MISSION_UNSUPPORTED, mission_type),)
         self._end_own_transaction()
-        # An empty mission needs no further messages, so there is nothing to wait for.
-        self._transaction = _Download(partner, now_s) if self.mission else None
-        return (SendCount(partner, len(self.mission)),)
+        plan = self.plans[mission_type]
+        # An empty plan needs no further messages, so there is nothing to wait for.
+        self._transaction = _Download(partner, now_s, mission_type=mission_type) if plan else None
+        return (SendCount(partner, len(plan), mission_type),)
 
     def on_request_int(
         self, now_s: float, partner: Partner, seq: int, mission_type: int = _MISSION
@@ -272,18 +331,22 @@ class MissionServer:
         refusal = self._refuse_other_partner(partner, mission_type)
         if refusal:
             return refusal
-        if mission_type != _MISSION:
+        if mission_type not in PLAN_TYPES:
             return (SendAck(partner, mavlink2.MAV_MISSION_UNSUPPORTED, mission_type),)
         if isinstance(self._transaction, _Upload):
             self._end_own_transaction()  # the client stopped uploading and reads instead
-        if not 0 <= seq < len(self.mission):
+        plan = self.plans[mission_type]
+        if not 0 <= seq < len(plan):
             if self._transaction is not None:
                 self.counters.downloads_abandoned += 1
             self._transaction = None  # an error ACK ends the transfer (§2.6)
-            return (SendAck(partner, mavlink2.MAV_MISSION_INVALID_SEQUENCE),)
+            return (SendAck(partner, mavlink2.MAV_MISSION_INVALID_SEQUENCE, mission_type),)
         # Requests without a preceding REQUEST_LIST are served too: reading is harmless.
-        self._transaction = _Download(partner, now_s, sent_last=seq == len(self.mission) - 1)
-        item = replace(self.mission[seq], current=int(seq == self.current_seq))
+        self._transaction = _Download(
+            partner, now_s, sent_last=seq == len(plan) - 1, mission_type=mission_type
+        )
+        current = mission_type == _MISSION and seq == self.current_seq
+        item = replace(plan[seq], current=int(current))
         return (SendItem(partner, item),)
 
     def on_ack(
@@ -320,14 +383,18 @@ class MissionServer:
         refusal = self._refuse_other_partner(partner, mission_type)
         if refusal:
             return refusal
-        if mission_type not in (_MISSION, mavlink2.MAV_MISSION_TYPE_ALL):
+        if mission_type == mavlink2.MAV_MISSION_TYPE_ALL:
+            cleared: tuple[int, ...] = PLAN_TYPES
+        elif mission_type in PLAN_TYPES:
+            cleared = (mission_type,)
+        else:
             return (SendAck(partner, mavlink2.MAV_MISSION_UNSUPPORTED, mission_type),)
         self._end_own_transaction()
         self._finished = None
-        return (
-            SendAck(partner, mavlink2.MAV_MISSION_ACCEPTED, mission_type),
-            *self._activate(()),
-        )
+        out: list[Outgoing] = [SendAck(partner, mavlink2.MAV_MISSION_ACCEPTED, mission_type)]
+        for kind in cleared:
+            out.extend(self._activate((), kind))
+        return tuple(out)
 
     def on_set_current(self, now_s: float, partner: Partner, seq: int) -> tuple[Outgoing, ...]:
         """``MISSION_SET_CURRENT``: make ``seq`` current and report it with MISSION_CURRENT.
@@ -356,15 +423,20 @@ class MissionServer:
             if transaction.retries >= MAX_RETRIES:
                 self._transaction = None
                 self.counters.uploads_cancelled += 1
+                kind = transaction.mission_type
                 return (
-                    SendAck(transaction.partner, mavlink2.MAV_MISSION_OPERATION_CANCELLED),
-                    SendStatusText("mission upload cancelled: items stopped arriving"),
+                    SendAck(transaction.partner, mavlink2.MAV_MISSION_OPERATION_CANCELLED, kind),
+                    SendStatusText(f"{_TYPE_NAMES[kind]} upload cancelled: items stopped arriving"),
                 )
             self.counters.rerequests += 1
             self._transaction = replace(
                 transaction, last_request_s=now_s, retries=transaction.retries + 1
             )
-            return (SendRequestInt(transaction.partner, transaction.expected_seq),)
+            return (
+                SendRequestInt(
+                    transaction.partner, transaction.expected_seq, transaction.mission_type
+                ),
+            )
         if (
             isinstance(transaction, _Download)
             and now_s - transaction.last_activity_s >= DOWNLOAD_IDLE_TIMEOUT_S
@@ -402,9 +474,14 @@ class MissionServer:
             self.counters.downloads_abandoned += 1
         self._transaction = None
 
-    def _activate(self, items: tuple[MissionItem, ...]) -> tuple[Outgoing, ...]:
-        """Make ``items`` the active mission; its current item is the one flagged current."""
-        self.mission = items
+    def _activate(
+        self, items: tuple[MissionItem, ...], mission_type: int = _MISSION
+    ) -> tuple[Outgoing, ...]:
+        """Make ``items`` the plan of ``mission_type``; a mission's current item is the one
+        flagged current."""
+        self.plans[mission_type] = items
+        if mission_type != _MISSION:
+            return ()
         flagged = [item.seq for item in items if item.current]
         self.current_seq = flagged[0] if flagged else 0
         return (SendCurrent(self.current_seq, len(items)),)

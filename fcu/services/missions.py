@@ -5,7 +5,9 @@ deprecated), MISSION_REQUEST_LIST, MISSION_REQUEST_INT, MISSION_REQUEST, MISSION
 MISSION_CLEAR_ALL and MISSION_SET_CURRENT; sends MISSION_COUNT, MISSION_ITEM_INT,
 MISSION_REQUEST_INT, MISSION_ACK and MISSION_CURRENT. The state machine is the pure
 fcu.mission.protocol.MissionServer; its retries run in :meth:`MissionService.tick`. An
-accepted upload goes to the navigator and, as JSON, into the log.
+accepted upload goes to the navigator and, as JSON, into the log. The FENCE and RALLY plans
+are validated by fcu.mission.fence.fence_items and go to the navigator as its fence and rally
+points; a mission must also stay inside the fence in force (the navigator's check).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from collections.abc import Iterable
 import orjson
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fcu.mission.fence.fence_items import validate_fence, validate_rally
 from fcu.mission.flight_modes import FlightMode
 from fcu.mission.items import MissionItem
 from fcu.mission.protocol import (
@@ -52,6 +55,14 @@ class MissionService:
         self._node = node
         self.next_current_s = 0.0  # wall clock of the next 1 Hz MISSION_CURRENT
         self._last_current: tuple[int, int, int] | None = None  # (seq, total, state) sent
+        server = node.missions
+        server.validators[mavlink2.MAV_MISSION_TYPE_FENCE] = lambda items: validate_fence(
+            items, node.navigator.ltp, max_items=server.max_items
+        )
+        server.validators[mavlink2.MAV_MISSION_TYPE_RALLY] = lambda items: validate_rally(
+            items, max_items=server.max_items
+        )
+        server.mission_check = node.navigator.check_mission
 
     def handle(self, link: UdpLink, msg: mavlink2.MAVLink_message, now_s: float) -> None:
         node = self._node
@@ -60,6 +71,8 @@ class MissionService:
         mission_type = getattr(msg, "mission_type", mavlink2.MAV_MISSION_TYPE_MISSION)
         server = node.missions
         before = server.mission
+        fence_before = server.plans[mavlink2.MAV_MISSION_TYPE_FENCE]
+        rally_before = server.plans[mavlink2.MAV_MISSION_TYPE_RALLY]
         if kind == "MISSION_COUNT":
             out = server.on_count(now_s, partner, msg.count, mission_type)
         elif kind == "MISSION_ITEM_INT":
@@ -89,7 +102,32 @@ class MissionService:
                     orjson.dumps([item.to_fields() for item in server.mission]),
                     "application/json",
                 )
+        self._plans_changed(fence_before, rally_before)
         self._send(out, link)
+
+    def _plans_changed(
+        self, fence_before: tuple[MissionItem, ...], rally_before: tuple[MissionItem, ...]
+    ) -> None:
+        """Hand a new fence or new rally points to the navigator, and log them."""
+        node = self._node
+        server = node.missions
+        for kind, before, name in (
+            (mavlink2.MAV_MISSION_TYPE_FENCE, fence_before, "fence"),
+            (mavlink2.MAV_MISSION_TYPE_RALLY, rally_before, "rally"),
+        ):
+            items = server.plans[kind]
+            if items is before:
+                continue
+            if kind == mavlink2.MAV_MISSION_TYPE_FENCE:
+                node.navigator.set_fence(items)
+            else:
+                node.navigator.set_rally_points(items)
+            if node.flight_log is not None:
+                node.flight_log.attach(
+                    f"{name}-{server.counters.uploads_accepted}.json",
+                    orjson.dumps([item.to_fields() for item in items]),
+                    "application/json",
+                )
 
     def tick(self, now_s: float) -> None:
         node = self._node

@@ -15,6 +15,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fcu.control.flat_gains import FlatGains
 from fcu.fcu_params import controller_name
+from fcu.mission.fence.fence_params import GeofenceParams
 from fcu.mission.nav_params import NavParams
 from fcu.services.base import AUTOPILOT_COMPONENT_ID, NodeContext
 from sim_bridge.plant.vehicle import VehicleParams
@@ -69,6 +70,7 @@ class ParameterService:
         node.loop.gains = params.table(FlatGains)
         node.loop.controller_name = controller_name(fcu_params)
         node.navigator.params = params.table(NavParams)
+        node.navigator.fence_params = params.table(GeofenceParams)
         node.gcs_watch.timeout_s = fcu_params.gcs_timeout_s
         node.sim_watch.timeout_s = fcu_params.sim_timeout_s
         # SYS_FAILURE_EN = 0 clears the failures in force: each clearing is said

@@ -235,25 +235,75 @@ def test_item_of_another_mission_type_aborts_the_upload():
     assert server.mission == ()
 
 
-@pytest.mark.parametrize("mission_type", [FENCE, mavlink2.MAV_MISSION_TYPE_RALLY])
-@pytest.mark.parametrize(
-    "call",
-    [
-        lambda s, t: s.on_count(0.0, GCS, 3, t),
-        lambda s, t: s.on_request_list(0.0, GCS, t),
-        lambda s, t: s.on_request_int(0.0, GCS, 0, t),
-        lambda s, t: s.on_clear_all(0.0, GCS, t),
-    ],
-    ids=["count", "request-list", "request-int", "clear-all"],
-)
-def test_fence_and_rally_are_unsupported(call, mission_type):
-    """Given a FENCE or RALLY request, then MAV_MISSION_UNSUPPORTED with that mission_type."""
+RALLY = mavlink2.MAV_MISSION_TYPE_RALLY
+
+
+def plan_of(mission_type: int, count: int) -> tuple[MissionItem, ...]:
+    """``count`` items of ``mission_type`` (their content is the validators' business)."""
+    return tuple(replace(item, mission_type=mission_type, current=0) for item in mission(count))
+
+
+def upload_typed(server: MissionServer, items, mission_type: int):
+    outputs = server.on_count(0.0, GCS, len(items), mission_type)
+    for item in items:
+        assert outputs[0] == SendRequestInt(GCS, item.seq, mission_type)
+        outputs = server.on_item_int(0.0, GCS, item)
+    return outputs
+
+
+@pytest.mark.parametrize("mission_type", [FENCE, RALLY])
+def test_fence_and_rally_are_plans_of_their_own(mission_type):
+    """Given a mission, when a fence (rally) plan is uploaded, then it is ACKed with its type,
+    downloaded as sent, and the mission and its MISSION_CURRENT are untouched."""
     server = MissionServer()
     upload(server, mission(2))
-    assert call(server, mission_type) == (
-        SendAck(GCS, mavlink2.MAV_MISSION_UNSUPPORTED, mission_type),
-    )
+    items = plan_of(mission_type, 3)
+    assert upload_typed(server, items, mission_type) == (SendAck(GCS, ACCEPTED, mission_type),)
+    assert server.plans[mission_type] == items
     assert len(server.mission) == 2
+    assert server.on_request_list(0.0, GCS, mission_type) == (SendCount(GCS, 3, mission_type),)
+    got = [server.on_request_int(0.0, GCS, seq, mission_type)[0].item for seq in range(3)]
+    assert got == list(items)
+    server.on_ack(0.0, GCS, ACCEPTED, mission_type)
+    assert server.on_clear_all(0.0, GCS, mission_type) == (SendAck(GCS, ACCEPTED, mission_type),)
+    assert server.plans[mission_type] == ()
+    assert len(server.mission) == 2
+
+
+def test_a_validator_refuses_a_fence_with_its_result_and_reason():
+    """Given a fence validator that refuses, then its result is ACKed with the fence's type,
+    a STATUSTEXT names the plan and the reason, and the old fence stays."""
+    from fcu.mission.items import MissionResult
+
+    server = MissionServer(
+        validators={FENCE: lambda items: MissionResult(mavlink2.MAV_MISSION_INVALID, "bad")}
+    )
+    assert upload_typed(server, plan_of(FENCE, 1), FENCE) == (
+        SendAck(GCS, mavlink2.MAV_MISSION_INVALID, FENCE),
+        SendStatusText("fence rejected: bad"),
+    )
+    assert server.plans[FENCE] == ()
+
+
+def test_clear_all_of_type_all_clears_the_three_plans():
+    server = MissionServer()
+    upload(server, mission(2))
+    upload_typed(server, plan_of(FENCE, 2), FENCE)
+    upload_typed(server, plan_of(RALLY, 1), RALLY)
+    server.on_clear_all(0.0, GCS, mavlink2.MAV_MISSION_TYPE_ALL)
+    assert all(plan == () for plan in server.plans.values())
+
+
+def test_an_unknown_mission_type_is_unsupported():
+    """Given mission_type 7 (no such plan), then MAV_MISSION_UNSUPPORTED with that type."""
+    server = MissionServer()
+    for call in (
+        lambda: server.on_count(0.0, GCS, 3, 7),
+        lambda: server.on_request_list(0.0, GCS, 7),
+        lambda: server.on_request_int(0.0, GCS, 0, 7),
+        lambda: server.on_clear_all(0.0, GCS, 7),
+    ):
+        assert call() == (SendAck(GCS, mavlink2.MAV_MISSION_UNSUPPORTED, 7),)
 
 
 def test_count_beyond_capacity_is_no_space():
