@@ -6,9 +6,8 @@ its speed, acceleration and yaw-rate limits:
 - :func:`turn_steps`: a heading change as rest-to-rest yaw moves in place, each less than half
   a turn, so that a move that goes "the short way" goes the way asked, even for a relative turn
   of more than 180 deg.
-- :func:`orbit_task`: circles about a centre through :data:`POINTS_PER_TURN` pass-through
-  waypoints per turn (a regular polygon flown without stopping), from and back to the
-  still reference it starts at, on the circle at the centre's altitude.
+- :class:`OrbitTask`: circles about a centre in closed form, from rest at the still reference
+  it starts at (on the circle, at its altitude) to rest where the turns end.
 
 Angles on the wire are MAVLink's (deg, NED, clockwise from north); here yaw is ENU (rad from
 east, counter-clockwise), so clockwise is a decreasing ENU yaw.
@@ -19,14 +18,13 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from fcu.guidance.base import smoothstep_c4, smoothstep_c4_integral
 from fcu.guidance.reference import FlatReference
-from fcu.guidance.waypoints import Waypoint, WaypointTrajectory
-from fcu.mission.flight_tasks import FlightTask, HoldTask, Step, TaskKind, TrajectoryTask, goto_task
+from fcu.mission.flight_tasks import FlightTask, HoldTask, Step, TaskKind, goto_task, still
 from fcu.mission.nav_params import NavParams
 from sim_bridge.common.frames import euler_ned_frd_to_enu_flu
 from sim_bridge.common.state import Vec3
 
-POINTS_PER_TURN = 12  # a 12-gon's pass-through speed keeps close to the circle's radius
 _MAX_PART_RAD = 0.9 * math.pi  # each in-place yaw move stays clear of the half-turn ambiguity
 _CLOCKWISE = 1.0
 _COUNTER_CLOCKWISE = -1.0
@@ -83,6 +81,101 @@ def turn_steps(params: tuple[float, float, float, float], nav: NavParams) -> lis
     return [part(i) for i in range(count)]
 
 
+class OrbitTask:
+    """``turns`` circles about a centre, from and back to rest, heading kept (C4 closed form).
+
+    The arc length travelled follows LandTask's speed profile along the circle: a C4
+    smoothstep ramp of Tr = (315/128) V / a_t up to the orbit speed V, a cruise, the same ramp
+    down, so it ends at rest exactly ``turns`` circles on. V = min(cruise speed, sqrt(a r / 2))
+    keeps the centripetal acceleration V^2 / r within half the acceleration limit a, and the
+    ramps use a_t = 0.85 a, so the total stays within the limit (at the ramp's peak, at about
+    V / 2, sqrt(0.85^2 + 0.125^2) = 0.86 a). With the angle phi = s / r and its derivatives
+    w, al, be, ga, the position c + r e(phi), with e = (cos, sin) and n = (-sin, cos), has the
+    derivatives r w n; r (al n - w^2 e); r ((be - w^3) n - 3 w al e); and
+    r ((ga - 6 w^2 al) n - (4 w be + 3 al^2 - w^4) e).
+    """
+
+    __slots__ = ("_centre", "_cruise_s", "_end", "_phase0", "_r", "_ramp_s", "_sign",
+                 "_speed", "_start", "_t0_s", "duration_s")  # fmt: skip
+
+    def __init__(
+        self,
+        t0_s: float,
+        start: FlatReference,
+        centre_enu_m: Vec3,
+        turns: float,
+        clockwise: bool,
+        speed_mps: float,
+        params: NavParams,
+    ) -> None:
+        self._t0_s = t0_s
+        self._start = still(start)
+        x0, y0, _ = self._start.pos_enu_m
+        self._centre = (centre_enu_m[0], centre_enu_m[1])
+        self._r = math.hypot(x0 - self._centre[0], y0 - self._centre[1])
+        self._phase0 = math.atan2(y0 - self._centre[1], x0 - self._centre[0])
+        self._sign = -1.0 if clockwise else 1.0  # clockwise seen from above: angle decreasing
+        accel = params.accel_mps2
+        self._speed = min(speed_mps, math.sqrt(0.5 * accel * self._r))
+        self._ramp_s = (315.0 / 128.0) * self._speed / (_TANGENTIAL_SHARE * accel)
+        self._cruise_s = abs(turns) * math.tau * self._r / self._speed
+        self.duration_s = self._cruise_s + self._ramp_s
+        self._end = FlatReference.hold(self._at(self.duration_s).pos_enu_m, self._start.yaw_rad)
+
+    @property
+    def kind(self) -> TaskKind:
+        return TaskKind.MOVE
+
+    def reference_at(self, t_s: float) -> FlatReference:
+        t = t_s - self._t0_s
+        if t <= 0.0:
+            return self._start
+        if t >= self.duration_s:
+            return self._end
+        return self._at(t)
+
+    def arrived(self, t_s: float) -> bool:
+        return t_s >= self._t0_s + self.duration_s
+
+    def _at(self, t: float) -> FlatReference:
+        ramp, cruise, speed, r = self._ramp_s, self._cruise_s, self._speed, self._r
+        k = 1.0 / ramp
+        up, down = smoothstep_c4(t * k), smoothstep_c4((t - cruise) * k)
+        arc = (
+            speed
+            * ramp
+            * (smoothstep_c4_integral(t * k) - smoothstep_c4_integral((t - cruise) * k))
+        )
+        sign = self._sign
+        # the angle's rate, acceleration, jerk and snap: the arc's speed .. snap over r
+        w, al, be, ga = (sign * speed * k**i * (up[i] - down[i]) / r for i in range(4))
+        phi = self._phase0 + sign * arc / r
+        e = (math.cos(phi), math.sin(phi))
+        n = (-e[1], e[0])
+
+        def combine(along_n: float, along_minus_e: float) -> Vec3:
+            return (
+                r * (along_n * n[0] - along_minus_e * e[0]),
+                r * (along_n * n[1] - along_minus_e * e[1]),
+                0.0,
+            )
+
+        return FlatReference(
+            (self._centre[0] + r * e[0], self._centre[1] + r * e[1], self._start.pos_enu_m[2]),
+            combine(w, 0.0),
+            combine(al, w * w),
+            combine(be - w**3, 3.0 * w * al),
+            combine(ga - 6.0 * w * w * al, 4.0 * w * be + 3.0 * al * al - w**4),
+            self._start.yaw_rad,
+            0.0,
+            0.0,
+        )
+
+
+# share of the acceleration limit the orbit's speed ramps use (the rest is centripetal)
+_TANGENTIAL_SHARE = 0.85
+
+
 def orbit_task(
     t0_s: float,
     start: FlatReference,
@@ -92,24 +185,5 @@ def orbit_task(
     speed_mps: float,
     params: NavParams,
 ) -> FlightTask:
-    """``turns`` circles about ``centre_enu_m`` through the still ``start`` (on the circle),
-    ending back at rest where it began, heading kept."""
-    x0, y0, z0 = start.pos_enu_m
-    cx, cy = centre_enu_m[0], centre_enu_m[1]
-    radius = math.hypot(x0 - cx, y0 - cy)
-    phase0 = math.atan2(y0 - cy, x0 - cx)
-    sign = -1.0 if clockwise else 1.0
-    points = max(1, round(turns * POINTS_PER_TURN))
-    waypoints = [Waypoint(start.pos_enu_m, start.yaw_rad)]
-    for k in range(1, points + 1):
-        angle = phase0 + sign * math.tau * k / POINTS_PER_TURN
-        last = k == points
-        pos = (cx + radius * math.cos(angle), cy + radius * math.sin(angle), z0)
-        waypoints.append(Waypoint(pos, None, pass_through=not last))
-    trajectory = WaypointTrajectory(
-        waypoints,
-        speed_max_mps=speed_mps,
-        accel_max_mps2=params.accel_mps2,
-        yaw_rate_max_rad_s=params.yaw_rate_rad_s,
-    )
-    return TrajectoryTask(TaskKind.MOVE, trajectory, t0_s)
+    """``turns`` circles about ``centre_enu_m`` from the still ``start`` (on the circle)."""
+    return OrbitTask(t0_s, start, centre_enu_m, turns, clockwise, speed_mps, params)

@@ -15,9 +15,12 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 from test_navigator import LTP, NAN, POS_TOL_M, Flight, do_item, waypoint
 
+from fcu.guidance.reference import FlatReference
 from fcu.mission.flight_modes import FlightMode
 from fcu.mission.items import MissionItem, validate_mission
+from fcu.mission.nav_params import NavParams
 from fcu.mission.navigator import ItemReached
+from fcu.mission.orbit import OrbitTask
 from sim_bridge.common.geodesy import to_degE7
 
 YAW_TOL_DEG = 2.0
@@ -222,9 +225,9 @@ def test_loiter_unlim_holds_until_another_mode():
 
 def test_loiter_turns_flies_circles_of_the_radius_the_way_asked():
     """Given 2 turns of radius 3 m clockwise about (0, 5), from the entry point (3, 5) on the
-    track stays within 0.2 m of the circle (the C4 pieces between the 12 pass-through corners
-    swing out by up to 5 % of the radius, 0.15 m here; a wrong radius or centre is off by
-    metres), sweeps 2 turns clockwise, and the item is reached after that."""
+    track stays within 5 cm of the circle (the reference is on it; in still air FESO tracks to
+    millimetres; a wrong radius or centre is off by metres), sweeps 2 turns clockwise, and
+    the item is reached after that."""
     centre = (0.0, 5.0)
     items = (
         positional(
@@ -246,7 +249,7 @@ def test_loiter_turns_flies_circles_of_the_radius_the_way_asked():
             on_circle.append((r, angle))
     assert on_circle, "the vehicle never reached the circle"
     worst = max(abs(r - 3.0) for r, _ in on_circle)
-    assert worst < 0.2, f"track {worst:.3f} m off the circle"
+    assert worst < 0.05, f"track {worst:.3f} m off the circle"
     angles = [a for _, a in on_circle]
     swept = sum(math.remainder(b - a, math.tau) for a, b in itertools.pairwise(angles))
     assert swept == pytest.approx(-2 * math.tau, abs=0.3), f"swept {math.degrees(swept):.0f} deg"
@@ -289,3 +292,30 @@ def test_do_set_home_moves_where_the_return_goes():
     flight.fly_mission(items, timeout_s=90.0)
     assert flight.state.pos_enu_m == pytest.approx((*home, 0.0), abs=POS_TOL_M)
     assert flight.navigator.home_enu_m[:2] == pytest.approx(home, abs=0.01)
+
+
+@pytest.mark.parametrize("radius_m", [1.5, 10.0])
+def test_orbit_reference_is_consistent_within_the_limit_and_ends_at_rest(radius_m):
+    """The orbit's closed-form derivatives match finite differences of the one below (to
+    1e-3 of their scale, far above the 1e-5 s step's truncation error), its acceleration
+    stays within NAV_ACCEL, and one turn ends at rest where it began."""
+    params = NavParams()
+    start = FlatReference.hold((radius_m, 0.0, 3.0), 0.3)
+    task = OrbitTask(0.0, start, (0.0, 0.0, 3.0), 1.0, True, 2.5, params)
+    step = 1e-5
+    pairs = (
+        ("pos_enu_m", "vel_enu_mps"),
+        ("vel_enu_mps", "acc_enu_mps2"),
+        ("acc_enu_mps2", "jerk_enu_mps3"),
+        ("jerk_enu_mps3", "snap_enu_mps4"),
+    )
+    samples = [task.duration_s * k / 97 for k in range(98)]
+    for t in samples:
+        a, b = task.reference_at(t), task.reference_at(t + step)
+        assert math.hypot(*a.acc_enu_mps2) <= params.accel_mps2
+        for value, derivative in pairs:
+            numeric = [(q - p) / step for p, q in zip(getattr(a, value), getattr(b, value))]
+            assert numeric == pytest.approx(getattr(a, derivative), abs=1e-3), (t, derivative)
+    end = task.reference_at(task.duration_s + 1.0)
+    assert end.pos_enu_m == pytest.approx((radius_m, 0.0, 3.0), abs=1e-9)
+    assert end.vel_enu_mps == (0.0, 0.0, 0.0) and end.yaw_rad == 0.3
