@@ -51,8 +51,10 @@ from fcu.mission.fence.checks import check_mission
 from fcu.mission.fence.fence_items import Fence, fence_from_items, rally_points_enu
 from fcu.mission.fence.fence_params import (
     GF_ACTION_HOLD,
+    GF_ACTION_LAND,
     GF_ACTION_NONE,
     GF_ACTION_RETURN,
+    GF_ACTION_TERMINATE,
     GF_ACTION_WARN,
     GeofenceParams,
 )
@@ -97,6 +99,16 @@ MISSION_ACTIVE = mavlink2.MISSION_STATE_ACTIVE
 MISSION_PAUSED = mavlink2.MISSION_STATE_PAUSED
 MISSION_COMPLETE = mavlink2.MISSION_STATE_COMPLETE
 
+
+# What a breach does for each GF_ACTION (PX4's numbering): the mode to enter and its words.
+# PX4's 4, flight termination, would drop a helicopter without a parachute: it lands.
+_BREACH_ACTIONS: dict[int, tuple[FlightMode | None, str]] = {
+    GF_ACTION_WARN: (None, "warning only"),
+    GF_ACTION_HOLD: (FlightMode.HOLD, "holding"),
+    GF_ACTION_RETURN: (FlightMode.RTL, "returning"),
+    GF_ACTION_TERMINATE: (FlightMode.LAND, "landing (no flight termination on this vehicle)"),
+    GF_ACTION_LAND: (FlightMode.LAND, "landing"),
+}
 
 # Asked again in the air, these modes carry on; HOLD brakes again (it also stops a reposition).
 _KEEP_WHEN_REPEATED = frozenset({FlightMode.MISSION, FlightMode.RTL, FlightMode.LAND})
@@ -386,13 +398,10 @@ class Navigator:
         action = int(self.fence_params.action)
         if action == GF_ACTION_NONE:
             return
-        mode = {GF_ACTION_WARN: None, GF_ACTION_HOLD: FlightMode.HOLD}.get(action, FlightMode.LAND)
-        if action == GF_ACTION_RETURN:
-            mode = FlightMode.RTL
-        what = "warning only" if mode is None else f"{mode.name.lower()}"
+        mode, doing = _BREACH_ACTIONS.get(action, (FlightMode.LAND, "landing"))
         self._events.append(
             StatusText(
-                mavlink2.MAV_SEVERITY_CRITICAL, f"geofence breached: {breach.reason}: {what}"
+                mavlink2.MAV_SEVERITY_CRITICAL, f"geofence breached: {breach.reason}: {doing}"
             )
         )
         if mode is not None:

@@ -10,6 +10,7 @@ the rally points, which here is the rally point.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Iterator
@@ -31,6 +32,7 @@ from sitl_harness import Sitl, running_sitl
 from test_interop_mavsdk import FLIGHT_TIMEOUT_S, TELEMETRY_TIMEOUT_S, Drone, drone_session, lat_lon
 from truth_log import TruthTrack, first_text, statustexts
 
+PLAN = Path(__file__).resolve().parents[2] / "gcs" / "missions" / "px4_multicopter_items.plan"
 FENCE_HALF_M = 10.0  # an inclusion square of ±10 m about home
 RALLY_EN_M = (8.0, 2.0)  # 2.8 m from where the breach happens, home is 10 m from it
 TARGET_EN_M = (16.0, 0.0)  # the go-to beyond the fence's east edge
@@ -111,10 +113,51 @@ def test_geofence_and_rally_points_upload_and_read_back(drone: Drone) -> None:
     assert len(drone.call("download_geofence", drone.mission_raw.download_geofence)) == 5
 
 
+def test_mission_import_uploads_the_plans_mission_fence_and_rally_points(
+    drone: Drone, tmp_path: Path
+) -> None:
+    """Given gcs/missions/px4_multicopter_items.plan with a fence and a rally point added as
+    QGroundControl writes them, MissionRaw.import_qgroundcontrol_mission yields all three
+    parts, and upload_mission, upload_geofence and upload_rally_points (the calls of MAVSDK's
+    mission_import example, with the fence added) all succeed; they read back whole."""
+    plan = json.loads(PLAN.read_text())
+    h = FENCE_HALF_M
+    plan["geoFence"]["polygons"] = [
+        {
+            "inclusion": True,
+            "version": 1,
+            "polygon": [list(lat_lon(e, n)) for e, n in ((-h, -h), (h, -h), (h, h), (-h, h))],
+        }
+    ]
+    plan["rallyPoints"]["points"] = [[*lat_lon(*RALLY_EN_M), HOVER_M]]
+    path = tmp_path / "with_fence.plan"
+    path.write_text(json.dumps(plan))
+    imported = drone.call(
+        "import_qgroundcontrol_mission",
+        drone.mission_raw.import_qgroundcontrol_mission,
+        str(path),
+    )
+    assert len(imported.mission_items) == len(plan["mission"]["items"])
+    assert len(imported.geofence_items) == 4 and len(imported.rally_items) == 1, imported
+    drone.call("upload_geofence", drone.mission_raw.upload_geofence, imported.geofence_items)
+    drone.call("upload_mission", drone.mission_raw.upload_mission, imported.mission_items)
+    drone.call("upload_rally_points", drone.mission_raw.upload_rally_points, imported.rally_items)
+    assert len(drone.call("download", drone.mission_raw.download_mission)) == len(
+        imported.mission_items
+    )
+    assert len(drone.call("download_geofence", drone.mission_raw.download_geofence)) == 4
+    assert len(drone.call("download_rallypoints", drone.mission_raw.download_rallypoints)) == 1
+
+
 def test_a_breach_returns_to_the_nearest_rally_point(drone: Drone, logged: Sitl) -> None:
     """Given the ±10 m fence, the rally point at (8, 2) and GF_ACTION 3 (Return), a go-to
     16 m east is stopped by the breach at the fence's edge (x = 10 m by the truth, when the
     FCU said it), the vehicle returns and lands at the rally point, not at home."""
+    drone.call("upload_geofence", Geofence(drone.system).upload_geofence, square_fence())
+    drone.call(
+        "upload_rally_points", drone.mission_raw.upload_rally_points, [rally_item(0, *RALLY_EN_M)]
+    )
+    drone.call("clear the imported mission", drone.mission_raw.clear_mission)
     drone.call("set GF_ACTION 3", drone.param.set_param_int, "GF_ACTION", 3)
     drone.call("set takeoff altitude", drone.action.set_takeoff_altitude, HOVER_M)
     drone.call("arm", drone.action.arm)

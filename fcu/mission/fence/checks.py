@@ -6,8 +6,11 @@ than GF_MAX_HOR_DIST horizontally and no higher above home than GF_MAX_VER_DIST 
 0 is off). Home is the world ENU origin unless a DO_SET_HOME moved it.
 
 A mission is checked at upload along its path, not only at its points: from home to the
-first position, then leg by leg, sampled every :data:`SAMPLE_SPACING_M`, each sample at least
-``GF_MARGIN`` inside. The first item whose leg leaves the fence is named.
+first position, then leg by leg (straight lines, as the vehicle flies them), every point of
+each leg at least ``GF_MARGIN`` inside. The first item whose leg leaves the fence is named.
+The test is exact (segment against edges and circles: a 2 km leg costs as little as a 2 m
+one, so a long plan's upload does not hold up the control loop) except with several
+inclusion zones, whose union is checked on samples every :data:`SAMPLE_SPACING_M`.
 """
 
 from __future__ import annotations
@@ -20,15 +23,19 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fcu.mission.executor import has_position, item_altitude_enu, item_position_enu
 from fcu.mission.fence.fence_items import Fence
 from fcu.mission.fence.fence_params import GeofenceParams
-from fcu.mission.fence.geometry import distance_to_polygon_edges, point_in_polygon
+from fcu.mission.fence.geometry import (
+    distance_point_segment,
+    distance_segment_polygon_edges,
+    distance_to_polygon_edges,
+    point_in_polygon,
+)
 from fcu.mission.items import ACCEPTED, MissionItem, MissionResult
 from sim_bridge.common.geodesy import LocalTangentPlane
 from sim_bridge.common.state import Vec3
 
-# Legs are sampled this densely (m); with the 1 m default margin a fence corner cannot slip
-# between two samples unseen by more than a few centimetres.
+# With several inclusion zones legs are sampled this densely (m): half the 1 m default margin
 SAMPLE_SPACING_M = 0.5
-MAX_SAMPLES_PER_LEG = 4000  # a 2 km leg still samples every 0.5 m; longer ones more coarsely
+MAX_SAMPLES_PER_LEG = 400  # a leg longer than 200 m is sampled more coarsely
 
 # Items the vehicle flies to (their position is on its path); ROI and home are not flown to.
 _FLOWN_TO = frozenset(
@@ -120,15 +127,45 @@ def check_mission(
 def _leg_problem(
     fence: Fence, params: GeofenceParams, start: Vec3, end: Vec3, home_enu_m: Vec3
 ) -> str:
-    length = math.dist(start, end)
-    samples = min(MAX_SAMPLES_PER_LEG, max(1, math.ceil(length / SAMPLE_SPACING_M)))
     margin = params.margin_m
-    for k in range(samples + 1):
-        u = k / samples
-        point = tuple(a + u * (b - a) for a, b in zip(start, end, strict=True))
-        problem = violation(fence, params, point, home_enu_m, margin)  # type: ignore[arg-type]
+    # the distance from home and the height are largest at an end of a straight leg, and
+    # an end inside an exclusion or outside the inclusions is found there too
+    for point in (start, end):
+        problem = violation(fence, params, point, home_enu_m, margin)
         if problem:
             return f"at {point[0]:.1f} m east, {point[1]:.1f} m north: {problem}"
+    a, b = (start[0], start[1]), (end[0], end[1])
+    for polygon in fence.polygons:
+        if not polygon.inclusion and distance_segment_polygon_edges(a, b, polygon.vertices_en_m) < (
+            margin
+        ):
+            return f"crosses the exclusion polygon of item {polygon.first_seq}" + _less(margin)
+    for circle in fence.circles:
+        if not circle.inclusion and distance_point_segment(circle.center_en_m, a, b) < (
+            circle.radius_m + margin
+        ):
+            return f"crosses the exclusion circle of item {circle.seq}" + _less(margin)
+    inclusions = [p for p in fence.polygons if p.inclusion]
+    inclusion_circles = [c for c in fence.circles if c.inclusion]
+    if len(inclusions) + len(inclusion_circles) == 1:
+        # one zone: both ends are inside it, so the leg is if it keeps off its edges (a
+        # circle is convex: both ends inside is enough)
+        if inclusions and distance_segment_polygon_edges(a, b, inclusions[0].vertices_en_m) < (
+            margin
+        ):
+            return "leaves the inclusion fence" + _less(margin)
+        return ""
+    if len(inclusions) + len(inclusion_circles) > 1:
+        length = math.dist(a, b)
+        samples = min(MAX_SAMPLES_PER_LEG, max(1, math.ceil(length / SAMPLE_SPACING_M)))
+        for k in range(1, samples):
+            u = k / samples
+            point = (a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1]))
+            if not _inside_an_inclusion(fence, point, margin):
+                return (
+                    f"at {point[0]:.1f} m east, {point[1]:.1f} m north: outside every"
+                    " inclusion fence" + _less(margin)
+                )
     return ""
 
 

@@ -17,8 +17,6 @@ _EPS_M = 1e-9  # coordinates closer than this (m) are the same point
 
 def point_in_polygon(point: Vec2, polygon: Sequence[Vec2]) -> bool:
     """True if ``point`` is inside ``polygon`` or on its boundary (even-odd rule)."""
-    if distance_to_polygon_edges(point, polygon) <= _EPS_M:
-        return True
     x, y = point
     inside = False
     for (x1, y1), (x2, y2) in _edges(polygon):
@@ -26,7 +24,25 @@ def point_in_polygon(point: Vec2, polygon: Sequence[Vec2]) -> bool:
             crossing_x = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
             if crossing_x > x:
                 inside = not inside
-    return inside
+    # the even-odd rule may go either way on the boundary itself: there it counts as inside
+    return inside or distance_to_polygon_edges(point, polygon) <= _EPS_M
+
+
+def distance_segment_segment(a: Vec2, b: Vec2, c: Vec2, d: Vec2) -> float:
+    """Distance (m) between the segments a-b and c-d (0 if they cross or touch)."""
+    if segments_cross(a, b, c, d):
+        return 0.0
+    return min(
+        distance_point_segment(a, c, d),
+        distance_point_segment(b, c, d),
+        distance_point_segment(c, a, b),
+        distance_point_segment(d, a, b),
+    )
+
+
+def distance_segment_polygon_edges(a: Vec2, b: Vec2, polygon: Sequence[Vec2]) -> float:
+    """Distance (m) from the segment a-b to the nearest edge of ``polygon``."""
+    return min(distance_segment_segment(a, b, c, d) for c, d in _edges(polygon))
 
 
 def distance_point_segment(point: Vec2, a: Vec2, b: Vec2) -> float:

@@ -162,7 +162,7 @@ def test_mission_upload_download_clear(gcs: GroundStation) -> None:
             {"frame": mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT},
             mavlink2.MAV_MISSION_UNSUPPORTED_FRAME,
         ),
-        ({"command": mavlink2.MAV_CMD_NAV_LOITER_TURNS}, mavlink2.MAV_MISSION_UNSUPPORTED),
+        ({"command": mavlink2.MAV_CMD_DO_SET_SERVO}, mavlink2.MAV_MISSION_UNSUPPORTED),
         ({"param1": -5.0}, mavlink2.MAV_MISSION_INVALID_PARAM1),
         ({"x": 95 * 10**7}, mavlink2.MAV_MISSION_INVALID_PARAM5_X),
         ({"z": math.inf}, mavlink2.MAV_MISSION_INVALID_PARAM7),

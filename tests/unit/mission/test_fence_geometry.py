@@ -359,3 +359,45 @@ def test_monitor_fires_once_per_breach_and_again_after_coming_back():
     assert monitor.check(2.0, (9.0, 0.0, 3.0), params) is None  # back in
     assert monitor.check(3.0, (10.5, 0.0, 3.0), params) is not None
     assert monitor.breaches == 2
+
+
+def test_a_leg_across_the_notch_of_a_concave_fence_is_refused():
+    """Given a U-shaped inclusion (arms at x 0..3 and 7..10, 10 m high, joined below y = 3),
+    a leg from the top of one arm to the other has both ends inside but crosses the notch."""
+    u_shape = ((0, 0), (10, 0), (10, 10), (7, 10), (7, 3), (3, 3), (3, 10), (0, 10))
+    fence = Fence((FencePolygon(u_shape, True, 0),))
+    params = GeofenceParams(margin_m=0.5)
+    ok = (waypoint(0, 1.5, 1.5, 3.0), waypoint(1, 1.5, 8.0, 3.0), waypoint(2, 1.5, 1.5, 3.0))
+    across = (waypoint(0, 1.5, 1.5, 3.0), waypoint(1, 1.5, 8.0, 3.0), waypoint(2, 8.5, 8.0, 3.0))
+    home = (1.5, 1.5, 0.0)  # home in the left arm
+    assert check_mission(ok, fence, params, LTP, home).accepted
+    result = check_mission(across, fence, params, LTP, home)
+    assert (
+        result.reason
+        == "item 2: path leaves the geofence (leaves the inclusion fence less its 0.5 m margin)"
+    )
+
+
+def test_two_overlapping_inclusions_are_one_union():
+    """Given two overlapping 10 m squares, a leg from one into the other is inside; with the
+    squares apart, the same leg crosses the gap between them and is refused."""
+
+    def square(x0):
+        return FencePolygon(((x0, -5.0), (x0 + 10.0, -5.0), (x0 + 10.0, 5.0), (x0, 5.0)), True, 0)
+
+    params = GeofenceParams(margin_m=0.5)
+    items = (waypoint(0, 2.0, 0.0, 3.0), waypoint(1, 16.0, 0.0, 3.0))
+    home = (2.0, 0.0, 0.0)
+    overlapping = Fence((square(0.0), square(8.0)))
+    assert check_mission(items, overlapping, params, LTP, home).accepted
+    apart = Fence((square(0.0), square(12.0)))
+    result = check_mission(items, apart, params, LTP, home)
+    assert "item 1:" in result.reason and "outside every inclusion fence" in result.reason
+
+
+def test_a_leg_through_an_exclusion_polygon_is_refused():
+    fence = Fence((FencePolygon(((-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)), False, 7),))
+    items = (waypoint(0, -5.0, 0.5, 3.0), waypoint(1, 5.0, 0.5, 3.0))
+    result = check_mission(items, fence, GeofenceParams(), LTP, (-5.0, 0.5, 0.0))
+    assert result.reason.startswith("item 1:")
+    assert "crosses the exclusion polygon of item 7" in result.reason

@@ -77,9 +77,9 @@ def fly_out(flight: Flight) -> None:
 @pytest.mark.parametrize(
     ("action", "mode", "words"),
     [
-        (GF_ACTION_HOLD, FlightMode.HOLD, ": hold"),
-        (GF_ACTION_LAND, FlightMode.LAND, ": land"),
-        (GF_ACTION_RETURN, FlightMode.RTL, ": rtl"),
+        (GF_ACTION_HOLD, FlightMode.HOLD, ": holding"),
+        (GF_ACTION_LAND, FlightMode.LAND, ": landing"),
+        (GF_ACTION_RETURN, FlightMode.RTL, ": returning"),
     ],
     ids=["hold", "land", "return"],
 )
