@@ -149,7 +149,7 @@ class Commander:
         if self.armed:
             return None
         if not force:
-            refusal = self.arm_check().refusal()
+            refusal = self.arm_check().refusal() or self.navigator.arm_refusal()
             if refusal:
                 return refusal
         self.armed = True

@@ -47,7 +47,7 @@ from fcu.mission.executor import (
     StatusText,
     return_to_launch_steps,
 )
-from fcu.mission.fence.checks import check_mission
+from fcu.mission.fence.checks import check_mission, violation
 from fcu.mission.fence.fence_items import Fence, fence_from_items, rally_points_enu
 from fcu.mission.fence.fence_params import (
     GF_ACTION_HOLD,
@@ -150,6 +150,7 @@ class Navigator:
         self.fence_monitor = FenceMonitor()
         self.rally_points_enu: tuple[Vec3, ...] = ()
         self.home_enu_m: Vec3 = (0.0, 0.0, ground_alt_enu_m)  # where returns go (DO_SET_HOME)
+        self._pos_enu_m: Vec3 | None = None  # the navigation position at the last step
 
     # -- state --------------------------------------------------------------------------------
 
@@ -207,6 +208,17 @@ class Navigator:
             self.home_enu_m,
             self.ground_alt_enu_m,
         )
+
+    def arm_refusal(self) -> str | None:
+        """Why arming is refused by the fence (as PX4's pre-arm check, unless GF_ACTION is 0:
+        a vehicle outside its fence would breach it at lift-off), or None."""
+        pos = self._pos_enu_m
+        if pos is None or int(self.fence_params.action) == GF_ACTION_NONE:
+            return None
+        if not self.fence_monitor.active(self.fence_params):
+            return None
+        reason = violation(self.fence_monitor.fence, self.fence_params, pos, self.home_enu_m)
+        return f"arm refused: outside the geofence ({reason})" if reason else None
 
     def return_destination(self, pos_enu_m: Vec3) -> Vec3:
         """Where a return from ``pos_enu_m`` lands: the horizontally nearest of home and the
@@ -330,6 +342,7 @@ class Navigator:
     def update(self, t_s: float, nav: VehicleState, *, armed: bool) -> NavigatorOutput:
         """One control step at simulated time ``t_s`` (s)."""
         self._sync_params()
+        self._pos_enu_m = nav.pos_enu_m
         if not armed and (self._was_armed or self._ground_ref is not None or not self._on_ground):
             self.on_disarmed()
         if armed and not self._was_armed and self._on_ground and self._ground_ref is None:

@@ -171,3 +171,22 @@ def test_the_navigator_checks_missions_against_its_fence():
     flight.navigator.set_fence([])
     assert flight.navigator.check_mission(outside).accepted
     assert math.isfinite(result.code)
+
+
+def test_arming_outside_the_fence_is_refused_unless_gf_action_is_none():
+    """Given a ±3 m fence and the vehicle on the ground 5 m east (outside), arming is
+    refused naming the fence; with GF_ACTION 0 it is not; inside it is not."""
+    flight = Flight(start=(5.0, 0.0, 0.0))
+    small = tuple((e * 0.3, n * 0.3) for e, n in FIELD)
+    flight.navigator.set_fence(polygon_items(small))
+    flight.armed = False
+    flight.step()
+    refusal = flight.navigator.arm_refusal()
+    assert refusal == "arm refused: outside the geofence (outside every inclusion fence)"
+    flight.navigator.fence_params = GeofenceParams(action=0)
+    assert flight.navigator.arm_refusal() is None
+    inside = Flight()
+    inside.navigator.set_fence(polygon_items(small))
+    inside.armed = False
+    inside.step()
+    assert inside.navigator.arm_refusal() is None
