@@ -20,7 +20,7 @@ from gcs import commands
 from gcs.fly import DEFAULT_FLIGHT_TIMEOUT_S, FlightOutcome, fly_mission
 from gcs.ftp_client import upload_gust_profile
 from gcs.link import AUTOPILOT_COMPONENT_ID, DEFAULT_URL, SIM_COMPONENT_ID, GcsError, GcsLink
-from gcs.mission_client import clear_mission, download_mission, upload_mission
+from gcs.mission_client import clear_mission, download_mission, upload_plan
 from gcs.mission_files import (
     MissionFile,
     MissionFileError,
@@ -148,8 +148,19 @@ def _checked_mission(path: Path) -> MissionFile:
 def _mission(link: GcsLink, args: argparse.Namespace) -> int:
     if args.action == "upload":
         mission = _checked_mission(args.file)
-        upload_mission(link, mission.items, progress=_progress("uploading item"))
-        _say(f"uploaded {len(mission.items)} items from {args.file}")
+        upload_plan(
+            link,
+            mission.items,
+            mission.fence,
+            mission.rally,
+            progress=_progress("uploading item"),
+        )
+        extra = "".join(
+            f", {len(part)} {name}"
+            for part, name in ((mission.fence, "fence items"), (mission.rally, "rally points"))
+            if part
+        )
+        _say(f"uploaded {len(mission.items)} items{extra} from {args.file}")
     elif args.action == "download":
         items = download_mission(link, progress=_progress("downloading item"))
         mission = MissionFile(items=tuple(items), home=None, source_format="plan")

@@ -22,7 +22,7 @@ from fcu.mission.flight_modes import FlightMode
 from gcs.commands import heartbeat_armed, heartbeat_mode, start_mission
 from gcs.ftp_client import upload_gust_profile
 from gcs.link import SIM_COMPONENT_ID, GcsError, GcsLink, GcsTimeoutError
-from gcs.mission_client import upload_mission
+from gcs.mission_client import upload_plan
 from gcs.mission_files import MissionFile
 from sim_bridge.wire.telemetry_names import TYPE_MASK_ALL_VALID
 
@@ -161,7 +161,13 @@ def fly_mission(
         gust_status = result.summary()
         say(f"gusts: {gust_status}")
     total = len(flown_items(mission))
-    upload_mission(link, mission.items, progress=_progress(say, "mission upload"))
+    upload_plan(
+        link,
+        mission.items,
+        mission.fence,
+        mission.rally,
+        progress=_progress(say, "mission upload"),
+    )
     say(f"mission uploaded: {len(mission.items)} items")
     watch = _FlightWatch(total=total, reached=[], last_heard_s=time.monotonic())
     link.wait_armable()

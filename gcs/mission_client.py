@@ -9,7 +9,8 @@ shorter). The vehicle drives an upload: it requests items by seq, in any order a
 as often as it likes, and the client answers each request with that item.
 
 Only replies from component 1 of the target system, addressed to this ground station (or
-broadcast) and of ``mission_type`` MISSION count; everything else the FCU streams meanwhile
+broadcast) and of the operation's ``mission_type`` (MISSION; FENCE or RALLY for an upload of a
+plan's geofence or rally points) count; everything else the FCU streams meanwhile
 (MISSION_CURRENT, telemetry ...) is left to the link's view. Failures are :class:`MissionError`
 (the vehicle refused: the MAV_MISSION_RESULT by name and the FCU's STATUSTEXT reason) or
 :class:`gcs.link.GcsTimeoutError` (what did not arrive, for which item, after how many retries).
@@ -49,6 +50,11 @@ _ACCEPTED = mavlink2.MAV_MISSION_ACCEPTED
 _REQUESTS = ("MISSION_REQUEST_INT", "MISSION_REQUEST")  # the float form is deprecated (§2.6)
 
 Progress = Callable[[int, int], None]
+_PLAN_NAMES = {
+    _MISSION: "a mission",
+    mavlink2.MAV_MISSION_TYPE_FENCE: "a geofence",
+    mavlink2.MAV_MISSION_TYPE_RALLY: "rally points",
+}
 
 
 class MissionError(GcsError):
@@ -68,8 +74,10 @@ def upload_mission(
     progress: Progress | None = None,
     timeout_s: float = DEFAULT_TIMEOUT_S,
     retries: int = MAX_RETRIES,
+    mission_type: int = _MISSION,
 ) -> None:
-    """Upload ``items`` (seq 0..n-1) as the vehicle's mission; return once it accepted them.
+    """Upload ``items`` (seq 0..n-1) as the vehicle's mission (or, by ``mission_type``, its
+    fence or rally points); return once it accepted them.
 
     ``progress(done, n)``: ``done`` items confirmed by the vehicle (it asked for the next one),
     ``(n, n)`` on its final MISSION_ACK(ACCEPTED). ``timeout_s`` is the wait for the reply to
@@ -82,15 +90,15 @@ def upload_mission(
             raise MissionError(
                 f"mission item {index} has seq {item.seq}; items must be numbered 0 to {n - 1}"
             )
-    doing = f"uploading a mission of {n} items"
-    with _Exchange(link, doing, timeout_s, retries) as ex:
+    doing = f"uploading {_PLAN_NAMES.get(mission_type, 'a plan')} of {n} items"
+    with _Exchange(link, doing, timeout_s, retries, mission_type) as ex:
         system, component = ex.target
         done = 0
         _report(progress, done, n)
         requests: Counter[int] = Counter()
         sent_last = n == 0  # an ACCEPTED before the last item was sent is a stale one
 
-        send = partial(link.mav.mission_count_send, system, component, n, _MISSION)
+        send = partial(link.mav.mission_count_send, system, component, n, mission_type)
         what = f"a MISSION_REQUEST for item 0 after MISSION_COUNT({n})"
         wait_s = timeout_s
         while True:
@@ -125,6 +133,23 @@ def upload_mission(
             )
             following = "the final MISSION_ACK" if seq == n - 1 else "a request for the next item"
             what = f"a reply to mission item {seq} ({following})"
+
+
+def upload_plan(
+    link: GcsLink,
+    items: Sequence[MissionItem],
+    fence: Sequence[MissionItem] = (),
+    rally: Sequence[MissionItem] = (),
+    *,
+    progress: Progress | None = None,
+) -> None:
+    """Upload a plan's geofence and rally points (when it has them), then its mission: the
+    fence first, since the vehicle refuses a mission that leaves the fence in force."""
+    if fence:
+        upload_mission(link, fence, mission_type=mavlink2.MAV_MISSION_TYPE_FENCE)
+    if rally:
+        upload_mission(link, rally, mission_type=mavlink2.MAV_MISSION_TYPE_RALLY)
+    upload_mission(link, items, progress=progress)
 
 
 def download_mission(
@@ -180,8 +205,16 @@ def clear_mission(
 class _Exchange:
     """Send-and-wait steps of one operation, and the autopilot's STATUSTEXTs heard meanwhile."""
 
-    def __init__(self, link: GcsLink, doing: str, timeout_s: float, retries: int) -> None:
+    def __init__(
+        self,
+        link: GcsLink,
+        doing: str,
+        timeout_s: float,
+        retries: int,
+        mission_type: int = _MISSION,
+    ) -> None:
         self.link = link
+        self.mission_type = mission_type
         self.doing = doing
         self.timeout_s = timeout_s
         self.retries = retries
@@ -236,12 +269,12 @@ class _Exchange:
 
     def cancel(self, result: int) -> None:
         """End the vehicle's side of the transfer (§2.6: any side may abort with an ACK)."""
-        self.link.mav.mission_ack_send(*self.target, result, _MISSION)
+        self.link.mav.mission_ack_send(*self.target, result, self.mission_type)
 
     def _is_reply(self, msg: Message) -> bool:
         if (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
             return False
-        if getattr(msg, "mission_type", _MISSION) != _MISSION:
+        if getattr(msg, "mission_type", _MISSION) != self.mission_type:
             return False
         own = self.link.mav
         return getattr(msg, "target_system", 0) in (0, own.srcSystem) and getattr(

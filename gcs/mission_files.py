@@ -28,6 +28,7 @@ from typing import Any, Literal
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fcu.mission.items import GLOBAL_FRAMES, MissionItem, validate_mission
+from gcs.plan_fence import fence_items, plan_sections, rally_items
 from gcs.text_files import read_small_text
 from sim_bridge.common.geodesy import DEGE7_PER_DEG, GeoPoint, to_degE7
 from sim_bridge.common.strict_json import DuplicateKeyError, unique_keys
@@ -51,11 +52,14 @@ class MissionFileError(ValueError):
 
 @dataclass(frozen=True, slots=True)
 class MissionFile:
-    """The mission items of a file (seq from 0, first item current) and its planned home."""
+    """The mission items of a file (seq from 0, first item current) and its planned home;
+    a ``.plan``'s geofence and rally points as FENCE and RALLY items (gcs.plan_fence)."""
 
     items: tuple[MissionItem, ...]
     home: GeoPoint | None
     source_format: SourceFormat
+    fence: tuple[MissionItem, ...] = ()
+    rally: tuple[MissionItem, ...] = ()
 
 
 # --- shared conversion -------------------------------------------------------------------------
@@ -132,7 +136,10 @@ def parse_plan(text: str, name: str = "<plan>") -> MissionFile:
         raise MissionFileError(f"{name} is not a plan: its JSON is nested too deeply") from None
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         raise MissionFileError(f'{name} is not a plan file: fileType must be "Plan"')
-    _check_no_fence_or_rally(doc, name)
+    try:
+        fence, rally = fence_items(doc), rally_items(doc)
+    except ValueError as exc:
+        raise MissionFileError(f"{name}: {exc}") from None
     mission = doc.get("mission")
     if not isinstance(mission, dict):
         raise MissionFileError(f"{name}: mission must be a JSON object")
@@ -152,17 +159,9 @@ def parse_plan(text: str, name: str = "<plan>") -> MissionFile:
                 )
             f["param1"] = float(target)
         items.append(MissionItem(seq=index, current=int(index == 0), **f))
-    return MissionFile(items=tuple(items), home=home, source_format="plan")
-
-
-def _check_no_fence_or_rally(doc: dict[str, Any], name: str) -> None:
-    """Fences and rally points are not flown here, so a file with them is refused, not cut."""
-    fence = doc.get("geoFence") or {}
-    rally = doc.get("rallyPoints") or {}
-    if not isinstance(fence, dict) or fence.get("circles") or fence.get("polygons"):
-        raise MissionFileError(f"{name}: geofences are not supported")
-    if not isinstance(rally, dict) or rally.get("points"):
-        raise MissionFileError(f"{name}: rally points are not supported")
+    return MissionFile(
+        items=tuple(items), home=home, source_format="plan", fence=fence, rally=rally
+    )
 
 
 def _plan_home(value: object, name: str) -> GeoPoint | None:
@@ -268,9 +267,8 @@ def to_plan(mf: MissionFile) -> str:
         "version": 1,
         "groundStation": "mars-sitl",
         "mission": mission,
-        "geoFence": {"version": 2, "circles": [], "polygons": []},
-        "rallyPoints": {"version": 2, "points": []},
     }
+    doc["geoFence"], doc["rallyPoints"] = plan_sections(mf.fence, mf.rally)
     return json.dumps(doc, indent=4, allow_nan=False) + "\n"
 
 

@@ -247,11 +247,11 @@ GOOD_ITEM = MAVSDK_PLAN["mission"]["items"][1]
         ),
         (
             plan_text().replace('"polygons": []', '"polygons": [{"polygon": []}]'),
-            r"geofences are not supported",
+            r"geoFence polygon 0: inclusion must be true or false",
         ),
         (
-            plan_text().replace('"points": []', '"points": [[1, 2, 3]]'),
-            r"rally points are not supported",
+            plan_text().replace('"points": []', '"points": [[1, 2]]'),
+            r"rally point 0 must be \[latitude, longitude, altitude\] numbers",
         ),
     ],
 )
