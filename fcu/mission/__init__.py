@@ -4,7 +4,8 @@
 ground station shares on purpose to refuse a bad file before upload; ``protocol`` the
 mission-protocol state machine; ``navigator`` runs the flight mode of the moment, with
 ``executor`` for missions and ``flight_tasks`` for the references of take-off, hold, go-to and
-landing; ``flight_modes`` is the PX4 mode layout, which the ground station shares too;
+landing (``orbit`` adds turns in place and circles); the ``fence`` room holds the geofence and
+rally points; ``flight_modes`` is the PX4 mode layout, which the ground station shares too;
 ``landing_detector`` and ``failsafe`` watch the flight and the links; ``nav_params`` is their
 parameter table. (The commander, which answers commands with these, is the FCU's own:
 ``fcu.commander``.)

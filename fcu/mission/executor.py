@@ -163,11 +163,24 @@ def item_position_enu(item: MissionItem, ltp: LocalTangentPlane) -> Vec3 | None:
     return None
 
 
+def item_goal_enu(item: MissionItem, ltp: LocalTangentPlane, here_enu_m: Vec3) -> Vec3:
+    """Where a positional item takes the vehicle from ``here_enu_m``: its position, at the
+    altitude flown at (above the sphere) when it gives none (NaN, a global frame); here in
+    frame MISSION."""
+    if item.frame in GLOBAL_FRAMES and math.isnan(item.z):
+        alt_m = ltp.to_geo(here_enu_m).alt_m
+        return ltp.to_enu(GeoPoint(item.lat_deg, item.lon_deg, alt_m))
+    return item_position_enu(item, ltp) or here_enu_m
+
+
 def item_altitude_enu(item: MissionItem, ltp: LocalTangentPlane, here_enu_m: Vec3) -> float:
-    """ENU z (m) of the item's altitude above the horizontal position ``here_enu_m``."""
+    """ENU z (m) of the item's altitude above the horizontal position ``here_enu_m`` (the
+    altitude of ``here_enu_m`` itself for an item without one, NaN in a global frame)."""
     frame = item.frame
     if frame == mavlink2.MAV_FRAME_LOCAL_NED:
         return -item.z
+    if math.isnan(item.z):
+        return here_enu_m[2]
     here = ltp.to_geo(here_enu_m)
     return ltp.to_enu(GeoPoint(here.lat_deg, here.lon_deg, _altitude_msl(item, ltp)))[2]
 
@@ -504,7 +517,7 @@ class MissionExecutor:
                 _Target(goal, params.acceptance_radius_m, 0.0),
             )
         elif item.command in (_WAYPOINT, _LOITER_TIME, _LOITER_UNLIM):
-            goal = item_position_enu(item, self.ltp) or here
+            goal = item_goal_enu(item, self.ltp, here)
             hold = max(item.param1, 0.0)
             if item.command == _WAYPOINT:
                 radius = item.param2 if item.param2 > 0.0 else params.acceptance_radius_m
@@ -542,7 +555,7 @@ class MissionExecutor:
         elif item.command == _LAND:
             steps: list[Step] = [brake]
             if has_position(item):
-                point = item_position_enu(item, self.ltp) or here
+                point = item_goal_enu(item, self.ltp, here)
                 steps.append(
                     lambda t0, ref: goto_task(
                         t0, ref, (point[0], point[1], ref.pos_enu_m[2]), yaw, self.speed_mps, params
@@ -556,7 +569,7 @@ class MissionExecutor:
     def _loiter_turns(self, t_s: float, start: FlatReference, item: MissionItem) -> None:
         params = self.params
         here = start.pos_enu_m
-        centre = item_position_enu(item, self.ltp) or here
+        centre = item_goal_enu(item, self.ltp, here)
         radius = abs(item.param3)
         clockwise = item.param3 >= 0.0
         if radius <= params.acceptance_radius_m or item.param1 == 0.0:

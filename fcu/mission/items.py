@@ -54,6 +54,19 @@ SUPPORTED_COMMANDS = POSITIONAL_COMMANDS | {
     mavlink2.MAV_CMD_CONDITION_YAW,
 }
 
+# Positional commands whose altitude may be NaN in a global frame: the leg is flown at the
+# altitude the vehicle is at (QGroundControl leaves it null for a terrain-relative altitude it
+# could not compute, as in its PX4 multicopter test plan); a landing does not use it.
+ALTITUDE_OPTIONAL_COMMANDS = frozenset(
+    {
+        mavlink2.MAV_CMD_NAV_WAYPOINT,
+        mavlink2.MAV_CMD_NAV_LOITER_TIME,
+        mavlink2.MAV_CMD_NAV_LOITER_UNLIM,
+        mavlink2.MAV_CMD_NAV_LOITER_TURNS,
+        mavlink2.MAV_CMD_NAV_LAND,
+    }
+)
+
 # Commands a PX4 multicopter plan may hold that mean nothing for this vehicle, and why; they
 # are refused naming the item (the others not in SUPPORTED_COMMANDS are refused as unknown).
 MEANINGLESS_COMMANDS = {
@@ -312,7 +325,9 @@ def _validate_item(index: int, item: MissionItem, count: int) -> MissionResult:
     if item.command in POSITIONAL_COMMANDS or (
         item.command == mavlink2.MAV_CMD_DO_SET_HOME and item.param1 == 0.0
     ):
-        return validate_position(index, item)
+        return validate_position(
+            index, item, altitude_optional=item.command in ALTITUDE_OPTIONAL_COMMANDS
+        )
     return ACCEPTED
 
 
@@ -369,8 +384,11 @@ def _validate_jump(index: int, item: MissionItem, count: int) -> MissionResult:
     return ACCEPTED
 
 
-def validate_position(index: int, item: MissionItem) -> MissionResult:
-    """Check the position of an item that needs one (any mission type); ``index`` names it."""
+def validate_position(
+    index: int, item: MissionItem, *, altitude_optional: bool = False
+) -> MissionResult:
+    """Check the position of an item that needs one (any mission type); ``index`` names it.
+    ``altitude_optional``: a NaN altitude in a global frame is "the altitude flown at"."""
     if item.frame == mavlink2.MAV_FRAME_MISSION:
         # frame MISSION is for items without a position (§2.6); a waypoint there has no meaning
         return MissionResult(
@@ -388,6 +406,8 @@ def validate_position(index: int, item: MissionItem) -> MissionResult:
                 mavlink2.MAV_MISSION_INVALID_PARAM6_Y,
                 f"item {index}: longitude {item.lon_deg:.10g} deg is out of range",
             )
+    if altitude_optional and item.frame in GLOBAL_FRAMES and math.isnan(item.z):
+        return ACCEPTED
     if not math.isfinite(item.z):
         return MissionResult(
             mavlink2.MAV_MISSION_INVALID_PARAM7,

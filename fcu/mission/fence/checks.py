@@ -20,7 +20,7 @@ from collections.abc import Sequence
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fcu.mission.executor import has_position, item_altitude_enu, item_position_enu
+from fcu.mission.executor import has_position, item_altitude_enu, item_goal_enu
 from fcu.mission.fence.fence_items import Fence
 from fcu.mission.fence.fence_params import GeofenceParams
 from fcu.mission.fence.geometry import (
@@ -107,7 +107,7 @@ def check_mission(
         if item.command not in _FLOWN_TO:
             continue
         if has_position(item):
-            target = item_position_enu(item, ltp) or here
+            target = item_goal_enu(item, ltp, here)
             if item.command == mavlink2.MAV_CMD_NAV_LAND:
                 target = (target[0], target[1], here[2])  # flown at altitude, then down
         else:

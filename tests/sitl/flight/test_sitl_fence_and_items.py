@@ -171,6 +171,10 @@ def test_fence_rally_and_the_px4_plan_flown_whole(tmp_path: Path) -> None:
         heading = math.degrees(math.pi / 2.0 - sample.euler_rad[2]) % 360.0
         error = abs((heading - want + 180.0) % 360.0 - 180.0)
         assert error < YAW_TOL_DEG, f"item {seq}: heading {heading:.1f}, ROI bearing {want:.1f}"
+    # item 5 has no altitude (QGC's null): flown level with item 3, at 3 m; in the calm the
+    # altitude settles to millimetres, 0.1 m catches a climb or descent to any other altitude
+    level = truth.at(reached_at[5] + 0.5).pos_enu_m[2]
+    assert abs(level - 3.0) < 0.1, f"item 5 flown at {level:.2f} m, item 3 at 3 m"
     # CONDITION_YAW 0 deg: facing north after item 8
     heading = math.degrees(math.pi / 2.0 - truth.at(reached_at[8] + 0.5).euler_rad[2]) % 360.0
     assert min(heading, 360.0 - heading) < YAW_TOL_DEG, f"heading {heading:.1f} after yaw to 0"

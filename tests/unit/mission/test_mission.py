@@ -240,6 +240,12 @@ def test_empty_mission_is_valid():
             id="nan-altitude",
         ),
         pytest.param(
+            with_item(4, z=NAN),
+            mavlink2.MAV_MISSION_INVALID_PARAM7,
+            "item 4: altitude nan is not finite",
+            id="nan-altitude-in-a-local-frame",
+        ),
+        pytest.param(
             with_item(4, z=-10_000.5),
             mavlink2.MAV_MISSION_INVALID_PARAM7,
             "item 4: altitude -10000.5 m is beyond",
@@ -289,6 +295,8 @@ def test_each_invalid_mission_gets_its_result_code(items, code, reason_part):
         pytest.param(with_item(2, param3=NAN), id="nan-throttle-is-no-change"),
         pytest.param(with_item(3, x=900_000_000, y=-1_800_000_000), id="pole-and-antimeridian"),
         pytest.param(with_item(1, z=-10_000.0), id="altitude-at-minus-10-km"),
+        # QGC's null altitude (a terrain altitude it could not compute): flown level
+        pytest.param(with_item(1, z=NAN), id="waypoint-without-altitude"),
         pytest.param(with_item(4, x=2**31 - 1), id="local-frame-x-not-a-latitude"),
     ],
 )
@@ -307,7 +315,7 @@ def test_max_items_is_a_parameter():
 
 def test_first_fault_decides():
     """Given two faulty items, then the result names the earlier one."""
-    items = with_item(1, z=NAN)
+    items = with_item(1, z=math.inf)
     items[3] = replace(items[3], x=951_000_000)
     assert validate_mission(items).reason.startswith("item 1:")
 

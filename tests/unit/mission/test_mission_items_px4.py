@@ -319,3 +319,17 @@ def test_orbit_reference_is_consistent_within_the_limit_and_ends_at_rest(radius_
     end = task.reference_at(task.duration_s + 1.0)
     assert end.pos_enu_m == pytest.approx((radius_m, 0.0, 3.0), abs=1e-9)
     assert end.vel_enu_mps == (0.0, 0.0, 0.0) and end.yaw_rad == 0.3
+
+
+def test_a_waypoint_without_altitude_is_flown_at_the_altitude_of_the_leg_before():
+    """Given a frame-0 waypoint whose altitude is NaN (QGC's null, as in its PX4 test plan),
+    the mission is accepted and the waypoint is reached level with the one before (2.5 m)."""
+    items = (
+        waypoint(0, 2.0, 0.0, 2.5),
+        MissionItem.from_fields(**{**waypoint(1, 2.0, 3.0, 0.0).to_fields(), "frame": 0, "z": NAN}),
+    )
+    assert validate_mission(items).accepted
+    flight = Flight()
+    flight.fly_mission(items, timeout_s=60.0)
+    (reached,) = [nav for seq, nav in flight.reached() if seq == 1]
+    assert reached.pos_enu_m == pytest.approx((2.0, 3.0, 2.5), abs=POS_TOL_M)

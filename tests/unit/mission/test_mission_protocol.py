@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import pytest
@@ -424,7 +425,7 @@ def test_set_current_out_of_range_is_reported_and_ignored(seq):
 # Weighted towards one well-behaved GCS so that complete uploads happen often; the rest is noise.
 PARTNERS = st.sampled_from([GCS, GCS, GCS, OTHER_GCS])
 MISSION_TYPES = st.sampled_from([0, 0, 0, FENCE])
-CANDIDATES = [mission(1), mission(3, z=20.0), (*mission(2), replace(mission(3)[2], z=NAN))]
+CANDIDATES = [mission(1), mission(3, z=20.0), (*mission(2), replace(mission(3)[2], z=math.inf))]
 ITEMS = st.builds(
     lambda candidate, index, seq, mission_type: replace(
         candidate[index % len(candidate)], seq=seq, mission_type=mission_type
