@@ -17,6 +17,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from mavsdk import MavsdkError
 from mavsdk.plugins.geofence import (
     Circle,
     FenceType,
@@ -160,7 +161,17 @@ def test_a_breach_returns_to_the_nearest_rally_point(drone: Drone, logged: Sitl)
     drone.call("clear the imported mission", drone.mission_raw.clear_mission)
     drone.call("set GF_ACTION 3", drone.param.set_param_int, "GF_ACTION", 3)
     drone.call("set takeoff altitude", drone.action.set_takeoff_altitude, HOVER_M)
-    drone.call("arm", drone.action.arm)
+    drone.wait(
+        "health: armable",
+        drone.telemetry.health,
+        lambda h: h.is_local_position_ok and h.is_armable,
+        TELEMETRY_TIMEOUT_S,
+    )
+    try:
+        drone.action.arm()
+    except MavsdkError as exc:
+        time.sleep(0.5)  # the FCU's STATUSTEXT with the reason follows its COMMAND_ACK
+        raise AssertionError(f"arm: {exc}; STATUSTEXT {drone.recent_texts()}") from None
     drone.wait_armed(True)
     drone.call("takeoff", drone.action.takeoff)
     drone.wait_relative_altitude(HOVER_M, 0.2, FLIGHT_TIMEOUT_S)
