@@ -146,12 +146,12 @@ def test_a_limit_of_zero_disables_the_check() -> None:
     assert reposition_refusal(ZURICH, JEZERO_HOME, 0.0) is None
 
 
-def test_the_mission_protocol_refuses_what_its_feasibility_check_refuses() -> None:
+def test_the_mission_protocol_refuses_what_its_mission_check_refuses() -> None:
     """Given the node's check installed, when a valid mission to Zurich is uploaded at
     Jezero, then the final MISSION_ACK carries the check's code, a STATUSTEXT its sentence,
     and the active mission is unchanged."""
     server = MissionServer()
-    server.feasibility = lambda items: first_waypoint_check(items, (0, 0, 0), JEZERO, LIMIT_M)
+    server.mission_check = lambda items: first_waypoint_check(items, (0, 0, 0), JEZERO, LIMIT_M)
     server.on_count(0.0, GCS, 1)
     out = server.on_item_int(0.0, GCS, at(0, ZURICH))
     assert out[0] == SendAck(GCS, TOO_FAR_RESULT)
