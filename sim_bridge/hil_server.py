@@ -393,8 +393,12 @@ class HilServer:
                 break
             self._record()
             t0 = clock()
+            crashed = self.core.crash
             self.core.advance(commands)
             self.counters.steps += 1
+            if crashed is None and self.core.crash is not None:
+                self.status(mavlink2.MAV_SEVERITY_CRITICAL, f"sim: {self.core.crash}")
+                print(f"simulator: {self.core.crash}", file=sys.stderr, flush=True)
             self._last_step_wall_s = t1 = clock()
             costs.add("plant", t1 - t0)
             if self._liftoff_wall_s is None and self.core.liftoff_step is not None:

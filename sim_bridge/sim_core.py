@@ -29,6 +29,7 @@ the same seed gives the same samples in flight whatever the pad time.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,6 +51,26 @@ from sim_bridge.sim_params import GROUND_ONLY_PARAMS, PLANT_PARAMS, SEED_PARAM, 
 
 USEC_PER_S = 1_000_000
 GROUND_ALT_M = 0.0  # the landing site is flat and at home altitude (the ENU origin)
+# A crash ends the flight: the vehicle upside down (its up axis below the horizon) or turning
+# faster than 30 rad/s (five turns a second; the controllers command under 3 rad/s). The plant's
+# Euler angles are singular at 90 deg of pitch: integrated through a roll-over they grow
+# without bound (1e50 rad within 0.2 s of the flip), so the wreck is put at rest on the ground
+# under where it was and the plant is no longer stepped.
+CRASH_RATE_RAD_S = 30.0
+
+
+def crash_reason(state: VehicleState) -> str | None:
+    """Why ``state`` is a crashed vehicle, or None."""
+    values = (*state.pos_enu_m, *state.vel_enu_mps, *state.euler_rad, *state.euler_rate_rad_s)
+    if not all(map(math.isfinite, values)):
+        return "its state is not finite"
+    roll, pitch, _ = state.euler_rad
+    if math.cos(roll) * math.cos(pitch) < 0.0:
+        return f"rolled over (roll {math.degrees(roll):.0f}, pitch {math.degrees(pitch):.0f} deg)"
+    rate = max(map(abs, state.euler_rate_rad_s))
+    if rate > CRASH_RATE_RAD_S:
+        return f"tumbling at {rate:.0f} rad/s"
+    return None
 
 
 def in_flight_refusal(name: str) -> str:
@@ -142,6 +163,7 @@ class SimCore:
         )
         self.step = 0
         self.liftoff_step: int | None = None  # origin of the flight clock
+        self.crash: str | None = None  # why the flight ended in a crash (the wreck lies still)
         self._observation: Observation | None = None
 
     def _start_generators(self, rng: np.random.Generator) -> None:
@@ -294,5 +316,21 @@ class SimCore:
             commands.upper_rotor != 0.0 or commands.lower_rotor != 0.0
         ):
             self.liftoff_step = self.step
-        self.plant.step(commands, obs.wind.vel_enu_mps, self.dt_s)
+        if self.crash is None:
+            self.plant.step(commands, obs.wind.vel_enu_mps, self.dt_s)
+            reason = crash_reason(self.plant.state)
+            if reason is not None:
+                self._wreck(reason)
         self.step += 1
+
+    def _wreck(self, reason: str) -> None:
+        """The flight ends in a crash: the wreck lies level and still on the ground under the
+        last finite position (the FCU then sees a landed vehicle), and ``crash`` says why."""
+        state = self.plant.state
+        t_s = self.step * self.dt_s
+        x, y = (v if math.isfinite(v) else 0.0 for v in state.pos_enu_m[:2])
+        yaw = state.euler_rad[2]
+        yaw = math.remainder(yaw, math.tau) if math.isfinite(yaw) and abs(yaw) < 1e6 else 0.0
+        wreck = VehicleState.hover((x, y, GROUND_ALT_M), yaw, state.time_s)
+        self.plant = CoaxialPlant(self.true_vehicle, wreck, ground_alt_m=GROUND_ALT_M)
+        self.crash = f"the vehicle crashed at {t_s:.2f} s: {reason}"
