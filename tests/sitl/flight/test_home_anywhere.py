@@ -144,8 +144,14 @@ def test_the_zurich_mission_flies_with_px4_sitls_home(zurich_wpl: Path, tmp_path
     top = max(positions, key=lambda tm: tm[1]["relative_alt"])[1]
     # the estimate's height error is centimetres: 4 m above home is 492 m above the sphere
     assert abs(top["alt"] - 492_000) < 300 and abs(top["relative_alt"] - 4_000) < 300, top
-    # within 1e-5 deg (0.6 m on Mars) of the Zurich pad, not 3,689 km away at Jezero
-    assert abs(top["lat"] - 473_977_420) < 100 and abs(top["lon"] - 85_455_940) < 400, top
+    # every position in the air is on the mission's 10 m leg east of the Zurich pad, within
+    # the estimate's centimetres and a metre of tracking, not 3,689 km away at Jezero
+    for _, m in positions:
+        if m["relative_alt"] < 1_000:
+            continue
+        geo = GeoPoint(m["lat"] * 1e-7, m["lon"] * 1e-7, m["alt"] * 1e-3)
+        east, north, _ = ZURICH_LTP.to_enu(geo)
+        assert -1.0 < east < 11.0 and abs(north) < 1.0, (east, north, m)
     track = TruthTrack.read(log_path)
     nearest_m = min(math.dist(s.pos_enu_m, (10.0, 0.0, 4.0)) for s in track.samples)
     assert nearest_m < WAYPOINT_TOL_M, f"the true track passed the waypoint at {nearest_m} m"
