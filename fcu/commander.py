@@ -111,8 +111,11 @@ class Commander:
         streams: StreamScheduler,
         ltp: LocalTangentPlane,
         arm_check: Callable[[], ArmCheck],
+        offboard_available: Callable[[], bool] = lambda: False,
     ) -> None:
         self.navigator = navigator
+        # a valid offboard setpoint younger than COM_OF_LOSS_T (fcu.offboard.signal)
+        self.offboard_available = offboard_available
         self.missions = missions
         self.streams = streams
         self.ltp = ltp
@@ -155,6 +158,14 @@ class Commander:
         self.armed = True
         return None
 
+    def _offboard_unavailable(self) -> bool:
+        """Arming in OFFBOARD without its signal (PX4's "No offboard signal"), unless armed."""
+        return (
+            not self.armed
+            and self.navigator.mode is FlightMode.OFFBOARD
+            and not self.offboard_available()
+        )
+
     def disarm(self) -> None:
         if self.armed:
             self.armed = False
@@ -165,6 +176,8 @@ class Commander:
         p1, p2 = req.params[0], req.params[1]
         force = p2 == FORCE_MAGIC
         if p1 == 1.0:
+            if self._offboard_unavailable():
+                return CommandOutcome(TEMPORARILY_REJECTED, "arm refused: no offboard signal")
             refusal = self.arm(force)
             return CommandOutcome(DENIED, refusal) if refusal else CommandOutcome(ACCEPTED)
         if p1 == 0.0:
@@ -233,6 +246,9 @@ class Commander:
             return CommandOutcome(DENIED, f"set mode refused: mode {main:g}.{sub:g} unsupported")
         if mode is FlightMode.MISSION and not self.missions.mission:
             return CommandOutcome(DENIED, "mission refused: no mission uploaded")
+        if mode is FlightMode.OFFBOARD and self.armed and not self.offboard_available():
+            # PX4: disarmed the switch is always accepted; armed it needs the signal
+            return CommandOutcome(TEMPORARILY_REJECTED, "offboard refused: no offboard signal")
         return _from_refusal(self.navigator.request_mode(t_s, nav, mode, armed=self.armed))
 
     def _set_mission_current(

@@ -45,6 +45,7 @@ from fcu.mission.navigator import (
     StatusText,
 )
 from fcu.mission.protocol import MissionServer
+from fcu.offboard.signal import OffboardSignal
 from fcu.services.base import (
     AUTOPILOT_COMPONENT_ID,
     ON_ARRIVAL_ONLY,
@@ -57,6 +58,7 @@ from fcu.services.commands import CommandService
 from fcu.services.failsafes import FailsafeService
 from fcu.services.heartbeat import HeartbeatService, system_state
 from fcu.services.missions import MissionService
+from fcu.services.offboard import OffboardService
 from fcu.services.parameters import ParameterService, flight_guard
 from fcu.services.signing import SigningService
 from fcu.services.telemetry import TelemetryService
@@ -156,8 +158,16 @@ class FcuNode:
         self.missions = MissionServer()
         self.navigator = Navigator(NavParams(), ltp)
         self.streams = StreamScheduler()
+        self.offboard_signal = OffboardSignal()
         self.commander = Commander(
-            self.navigator, self.missions, self.streams, ltp, self._arm_check
+            self.navigator,
+            self.missions,
+            self.streams,
+            ltp,
+            self._arm_check,
+            offboard_available=lambda: self.offboard_signal.available(
+                time.perf_counter(), self.fcu_params.offboard_loss_s
+            ),
         )
         self.loop = ControlLoop(VehicleParams(), gains, controller_name(fcu_params), self.dt_s)
         self.router = Router()
@@ -207,6 +217,7 @@ class FcuNode:
                 FailsafeService(self, self.heartbeat),
                 CommandService(self),
                 ParameterService(self),
+                OffboardService(self, self.offboard_signal, self.heartbeat),
             ]
         )
         self.signing.install(signing_key)

@@ -79,6 +79,39 @@ class FcuParams:
         " dead reckoning (IMU and rangefinder); an IMU loss always lands at once",
         integer=True,
     )
+    # OFFBOARD (offboard.md §2.1, §2.6): PX4's names, units and defaults. COM_OF_LOSS_T is
+    # wall time at any --speed (PX4 SITL scales it by its speed factor for the same reason).
+    offboard_loss_s: float = param(
+        1.0,
+        name="COM_OF_LOSS_T",
+        minimum=0.0,
+        maximum=60.0,
+        unit="s",
+        description="offboard signal timeout (wall clock): a valid setpoint younger than this"
+        " makes OFFBOARD available; older, in OFFBOARD, the COM_OBL_RC_ACT fallback is taken",
+    )
+    # PX4's 6 Terminate and 7 Disarm are left out: in the air either drops the vehicle
+    offboard_loss_action: int = param(
+        0,
+        name="COM_OBL_RC_ACT",
+        minimum=0,
+        maximum=5,
+        unit="enum",
+        description="offboard loss fallback: 0 Position, 1 Altitude, 2 Stabilized (without manual"
+        " control these three take NAV_RCL_ACT), 3 Return, 4 Land, 5 Hold",
+        integer=True,
+    )
+    # PX4's 0 Disabled, 5 Terminate and 6 Disarm are left out, as above
+    manual_loss_action: int = param(
+        2,
+        name="NAV_RCL_ACT",
+        minimum=1,
+        maximum=3,
+        unit="enum",
+        description="action when manual control is missing (always on this vehicle), taken"
+        " for an offboard loss that asks for a manual mode: 1 Hold, 2 Return, 3 Land",
+        integer=True,
+    )
     # PX4's SYS_FAILURE_EN (default 0; PX4 wants a reboot, here it acts at once): MAVSDK's
     # Failure plugin reads it before it sends MAV_CMD_INJECT_FAILURE
     failure_injection: int = param(

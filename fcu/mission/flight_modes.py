@@ -16,9 +16,10 @@ from enum import Enum
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-# PX4 main modes (§2.5, px4_custom_mode.h). Only the two we use are named.
+# PX4 main modes (§2.5, px4_custom_mode.h). Only those we use are named.
 PX4_MAIN_MODE_POSCTL = 3
 PX4_MAIN_MODE_AUTO = 4
+PX4_MAIN_MODE_OFFBOARD = 6
 
 # PX4 AUTO sub modes (§2.5): 1 READY, 2 TAKEOFF, 3 LOITER (Hold), 4 MISSION, 5 RTL, 6 LAND.
 PX4_SUB_MODE_AUTO_TAKEOFF = 2
@@ -42,6 +43,7 @@ class FlightMode(Enum):
     MISSION = (PX4_MAIN_MODE_AUTO, PX4_SUB_MODE_AUTO_MISSION)
     RTL = (PX4_MAIN_MODE_AUTO, PX4_SUB_MODE_AUTO_RTL)
     LAND = (PX4_MAIN_MODE_AUTO, PX4_SUB_MODE_AUTO_LAND)
+    OFFBOARD = (PX4_MAIN_MODE_OFFBOARD, 0)  # setpoints streamed by a planner (fcu.offboard)
 
     @property
     def main_mode(self) -> int:
@@ -71,6 +73,7 @@ _DISPLAY_NAMES: dict[FlightMode, str] = {
     FlightMode.MISSION: "Mission",
     FlightMode.RTL: "Return",
     FlightMode.LAND: "Land",
+    FlightMode.OFFBOARD: "Offboard",
 }
 
 _PX4_NAMES: dict[FlightMode, str] = {
@@ -80,6 +83,7 @@ _PX4_NAMES: dict[FlightMode, str] = {
     FlightMode.MISSION: "AUTO.MISSION",
     FlightMode.RTL: "AUTO.RTL",
     FlightMode.LAND: "AUTO.LAND",
+    FlightMode.OFFBOARD: "OFFBOARD",
 }
 
 # Every spelling an operator or a script might type; keys are upper case.
@@ -98,6 +102,7 @@ _NAME_ALIASES: dict[str, FlightMode] = {
     "AUTO.RTL": FlightMode.RTL,
     "LAND": FlightMode.LAND,
     "AUTO.LAND": FlightMode.LAND,
+    "OFFBOARD": FlightMode.OFFBOARD,
 }
 
 _BY_MAIN_SUB: dict[tuple[int, int], FlightMode] = {mode.value: mode for mode in FlightMode}

@@ -15,6 +15,9 @@ Behaviour, after PX4's:
   NAV_TKO_ALT, HOLD, LAND and RTL are accepted and leave the vehicle where it is.
 - In the air: HOLD brakes and holds, MISSION resumes at the current item, RTL climbs to
   max(altitude, NAV_RTL_ALT above home), flies home and lands, LAND descends where it is.
+- OFFBOARD: the streamed setpoints (:meth:`Navigator.offboard_setpoint`) through the
+  setpoint follower (fcu.mission.offboard_task); armed on the ground it takes off when a
+  setpoint asks to climb, as PX4 does. Setpoints that came before the switch are not flown.
 - A landing ends at touchdown (landed detector): ``request_disarm`` is set once and the
   reference holds the ground point until the app disarms; the mode stays what it was.
 
@@ -30,6 +33,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fcu.guidance.reference import FlatReference
+from fcu.guidance.setpoint_follower import SetpointTarget
 from fcu.mission.executor import (
     CurrentChanged,
     ItemReached,
@@ -53,6 +57,7 @@ from fcu.mission.flight_tasks import (
 from fcu.mission.items import MissionItem
 from fcu.mission.landing_detector import LandingDetector
 from fcu.mission.nav_params import NavParams
+from fcu.mission.offboard_task import OffboardTask, follower_limits
 from sim_bridge.common.fast_init import fast_init
 from sim_bridge.common.geodesy import LocalTangentPlane
 from sim_bridge.common.state import Vec3, VehicleState
@@ -114,6 +119,8 @@ class Navigator:
         self._detector = LandingDetector(ground_alt_enu_m, params.land_time_s)
         self._events: list[NavEvent] = []
         self._was_armed = False
+        self._offboard: OffboardTask | None = None  # the task of the OFFBOARD plan
+        self._offboard_target: tuple[float, SetpointTarget] | None = None  # latest, in OFFBOARD
 
     # -- state --------------------------------------------------------------------------------
 
@@ -180,11 +187,15 @@ class Navigator:
             if armed and mode is FlightMode.TAKEOFF:
                 return self._takeoff(t_s, nav, self.params.takeoff_alt_m, None)
             self._mode = mode  # recorded; on the ground LAND and RTL have nothing to do
+            self._offboard_target = None
             return None
         if mode is self._mode and mode in _KEEP_WHEN_REPEATED:
             return None  # already doing it
         if mode is FlightMode.TAKEOFF:
             return "takeoff refused: already flying"
+        if mode is FlightMode.OFFBOARD:
+            self._start_offboard(t_s, nav)
+            return None
         if mode is FlightMode.HOLD:
             self._start_plan(t_s, nav, mode, [brake_step(self.params)])
         elif mode is FlightMode.MISSION:
@@ -241,6 +252,16 @@ class Navigator:
         self._start_plan(t_s, nav, FlightMode.HOLD, [brake_step(params), fly])
         return None
 
+    def offboard_setpoint(self, t_s: float, target: SetpointTarget) -> None:
+        """A valid offboard setpoint received at ``t_s``: flown in OFFBOARD, else dropped."""
+        if self._mode is not FlightMode.OFFBOARD:
+            return
+        self._offboard_target = (t_s, target)
+        task = self._offboard
+        if task is not None and self._plan is not None and self._plan.task is task:
+            task.follower.limits = follower_limits(self.params)
+            task.push(t_s, target)
+
     def on_disarmed(self) -> None:
         """Disarmed: idle on the ground; the mission keeps its current item."""
         self._on_ground = True
@@ -263,6 +284,8 @@ class Navigator:
             self._on_armed(t_s, nav)
         self._was_armed = armed
         request_disarm = False
+        if self._on_ground and armed and self._mode is FlightMode.OFFBOARD:
+            self._offboard_takeoff(t_s, nav)
         if self._on_ground:
             reference = self._ground_ref
             landed_state = LANDED_ON_GROUND
@@ -351,6 +374,29 @@ class Navigator:
         self._mode = FlightMode.TAKEOFF
         self._plan = Plan(t_s, start, [lambda t0, ref: takeoff_task(t0, ref, alt, yaw_rad, params)])
         return None
+
+    def _start_offboard(self, t_s: float, nav: VehicleState) -> None:
+        """OFFBOARD in the air: follow the setpoints from the reference being flown."""
+        params = self.params
+        self._offboard_target = None  # PX4 flies the first setpoint after the switch
+
+        def follow(t0_s: float, ref: FlatReference) -> OffboardTask:
+            self._offboard = OffboardTask(t0_s, ref, params)
+            return self._offboard
+
+        self._start_plan(t_s, nav, FlightMode.OFFBOARD, [follow])
+
+    def _offboard_takeoff(self, t_s: float, nav: VehicleState) -> None:
+        """Armed on the ground in OFFBOARD: leave it when the setpoint asks to climb."""
+        latest = self._offboard_target
+        if latest is None or not latest[1].wants_climb(nav.pos_enu_m):
+            return
+        start = FlatReference.hold(nav.pos_enu_m, nav.euler_rad[2])
+        self._leave_ground(start)
+        self._start_offboard(t_s, nav)
+        assert self._offboard is not None
+        self._offboard.push(latest[0], latest[1])
+        self._offboard_target = latest
 
     def _start_mission(self, t_s: float, nav: VehicleState, *, on_ground: bool) -> None:
         assert self._executor is not None

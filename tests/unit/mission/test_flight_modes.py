@@ -24,6 +24,7 @@ KNOWN_MODES = [
     (FlightMode.MISSION, 4, 4, "Mission"),
     (FlightMode.RTL, 4, 5, "Return"),
     (FlightMode.LAND, 4, 6, "Land"),
+    (FlightMode.OFFBOARD, 6, 0, "Offboard"),
 ]
 
 
@@ -32,6 +33,12 @@ def test_encode_puts_main_in_bits_16_23_and_sub_in_bits_24_31(mode, main, sub, d
     """Given a supported mode, when encoded, then custom_mode = main << 16 | sub << 24."""
     assert encode(mode) == (main << 16) | (sub << 24)
     assert mode.display_name == display
+
+
+def test_offboard_encodes_as_px4_main_mode_6():
+    """Given OFFBOARD, when encoded, then 6 << 16 = 393216, what MAVSDK's offboard watchdog
+    looks for in HEARTBEAT.custom_mode (offboard.md §2.5)."""
+    assert encode(FlightMode.OFFBOARD) == 0x00060000 == 393216
 
 
 def test_mission_encodes_to_the_reference_example():
@@ -55,7 +62,7 @@ def test_decode_inverts_encode(mode):
         (3 << 16) | (1 << 24),  # POSCTL with a sub mode (orbit) we do not fly
         (4 << 16) | (1 << 24),  # AUTO.READY
         (4 << 16) | (8 << 24),  # AUTO.FOLLOW_TARGET
-        6 << 16,  # OFFBOARD
+        (6 << 16) | (1 << 24),  # OFFBOARD has no sub modes
         -1,
         1 << 32,
     ],
@@ -110,7 +117,7 @@ def test_parse_mode_name_accepts_the_usual_spellings(text, mode):
     assert parse_mode_name(text) is mode
 
 
-@pytest.mark.parametrize("text", ["", "MANUAL", "OFFBOARD", "AUTO", "AUTO.READY", "GUIDED"])
+@pytest.mark.parametrize("text", ["", "MANUAL", "AUTO", "AUTO.READY", "GUIDED"])
 def test_parse_mode_name_of_unsupported_name_is_none(text):
     """Given a name of a mode we do not fly, when parsed, then None."""
     assert parse_mode_name(text) is None

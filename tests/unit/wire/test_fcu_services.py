@@ -20,6 +20,7 @@ from fcu.services.commands import CommandService
 from fcu.services.failsafes import FailsafeService
 from fcu.services.heartbeat import HeartbeatService
 from fcu.services.missions import MissionService
+from fcu.services.offboard import OffboardService
 from fcu.services.parameters import ParameterService
 from fcu.services.signing import SigningService
 from fcu.services.telemetry import TelemetryService
@@ -43,6 +44,9 @@ HANDLED = {
     "PARAM_REQUEST_READ": ParameterService,
     "PARAM_SET": ParameterService,
     "SETUP_SIGNING": SigningService,
+    "SET_POSITION_TARGET_LOCAL_NED": OffboardService,
+    "SET_POSITION_TARGET_GLOBAL_INT": OffboardService,
+    "SET_ATTITUDE_TARGET": OffboardService,
 }
 
 
@@ -65,6 +69,7 @@ def test_the_services_and_their_duty_order(node: FcuNode) -> None:
         FailsafeService,
         CommandService,
         ParameterService,
+        OffboardService,
     ]
 
 
@@ -93,23 +98,20 @@ def test_no_two_services_claim_one_message_type(node: FcuNode) -> None:
         Registry([_Probe(frozenset({"PARAM_SET"})), _Probe(frozenset({"PARAM_SET"}))])
 
 
-def _setpoint(target_system: int) -> mavlink2.MAVLink_set_position_target_local_ned_message:
-    return mavlink2.MAVLink_set_position_target_local_ned_message(
-        0, target_system, 1, mavlink2.MAV_FRAME_LOCAL_NED, 0x0DF8, 1.0, 2.0, -3.0,
-        0, 0, 0, 0, 0, 0, 0, 0,
-    )  # fmt: skip
+def _ping(target_system: int) -> mavlink2.MAVLink_ping_message:
+    return mavlink2.MAVLink_ping_message(123, 7, target_system, 1)
 
 
 def test_a_new_service_plugs_in_without_touching_the_node(node: FcuNode) -> None:
     """A service for a type no one handles, registered from outside, is handed that message
     when a ground station sends it over loopback, through the node's own run loop; one
     addressed to another vehicle is not handed to it."""
-    probe = _Probe(frozenset({"SET_POSITION_TARGET_LOCAL_NED"}))
+    probe = _Probe(frozenset({"PING"}))
     node.register(probe)
     ground = loopback_link("ground", (LOOPBACK, node.links.gcs.local_port), system=255)
     try:
-        ground.send(_setpoint(target_system=7))  # not ours
-        ground.send(_setpoint(target_system=1))
+        ground.send(_ping(target_system=7))  # not ours
+        ground.send(_ping(target_system=1))
         deadline = time.monotonic() + DEADLINE_S
         node.run(lambda: bool(probe.handled and probe.ticks) or time.monotonic() > deadline)
     finally:
@@ -117,8 +119,8 @@ def test_a_new_service_plugs_in_without_touching_the_node(node: FcuNode) -> None
     assert len(probe.handled) == 1, probe.handled
     link_name, msg = probe.handled[0]
     assert link_name == "gcs"
-    assert msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
-    assert (msg.target_system, msg.x, msg.y, msg.z) == (1, 1.0, 2.0, -3.0)
+    assert msg.get_type() == "PING"
+    assert (msg.target_system, msg.time_usec, msg.seq) == (1, 123, 7)
     assert (msg.get_srcSystem(), msg.get_srcComponent()) == (255, 190)
     assert probe.ticks >= 1
     assert node.counters.handler_errors == 0

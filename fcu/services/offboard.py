@@ -1,0 +1,123 @@
+"""OFFBOARD's messages: setpoints in, the proof of life, refusals said, the loss fallback.
+
+SET_POSITION_TARGET_LOCAL_NED and SET_POSITION_TARGET_GLOBAL_INT are decoded by
+fcu.offboard.setpoints; a valid one is proof of life (fcu.offboard.signal, wall clock) whatever
+the mode, and is handed to the navigator, which flies it only in OFFBOARD. A refused one is
+counted and said by STATUSTEXT (each kind at most once a second), never flown, and is no proof
+of life. SET_ATTITUDE_TARGET is refused the same way: this vehicle has no attitude-level
+offboard path. Each tick (wall clock) checks the signal in OFFBOARD: older than COM_OF_LOSS_T,
+armed, the vehicle falls back (COM_OBL_RC_ACT / NAV_RCL_ACT), says so (CRITICAL) and
+heartbeats the new mode at once.
+"""
+
+from __future__ import annotations
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fcu.mission.flight_modes import FlightMode
+from fcu.offboard.setpoints import (
+    GlobalIntSetpoint,
+    LocalNedSetpoint,
+    Refusal,
+    decode_global_int,
+    decode_local_ned,
+)
+from fcu.offboard.signal import OffboardSignal, fallback_mode
+from fcu.services.base import NodeContext
+from fcu.services.heartbeat import HeartbeatService
+from sim_bridge.wire.link import UdpLink
+
+ATTITUDE_REFUSAL = Refusal(
+    "attitude",
+    "SET_ATTITUDE_TARGET refused: attitude and rate offboard control is not supported",
+)
+
+
+class OffboardService:
+    messages = frozenset(
+        {"SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "SET_ATTITUDE_TARGET"}
+    )
+
+    def __init__(
+        self, node: NodeContext, signal: OffboardSignal, heartbeat: HeartbeatService
+    ) -> None:
+        self._node = node
+        self.signal = signal
+        self._heartbeat = heartbeat
+
+    def handle(self, link: UdpLink, msg: mavlink2.MAVLink_message, now_s: float) -> None:
+        del link
+        node = self._node
+        kind = msg.get_type()
+        if kind == "SET_ATTITUDE_TARGET":
+            self._refuse(ATTITUDE_REFUSAL, now_s)
+            return
+        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+            euler = node.nav.euler_rad if node.nav is not None else (0.0, 0.0, 0.0)
+            decoded = decode_local_ned(
+                LocalNedSetpoint(
+                    msg.coordinate_frame,
+                    msg.type_mask,
+                    (msg.x, msg.y, msg.z),
+                    (msg.vx, msg.vy, msg.vz),
+                    (msg.afx, msg.afy, msg.afz),
+                    msg.yaw,
+                    msg.yaw_rate,
+                ),
+                euler,
+            )
+        else:
+            decoded = decode_global_int(
+                GlobalIntSetpoint(
+                    msg.coordinate_frame,
+                    msg.type_mask,
+                    msg.lat_int,
+                    msg.lon_int,
+                    msg.alt,
+                    (msg.vx, msg.vy, msg.vz),
+                    (msg.afx, msg.afy, msg.afz),
+                    msg.yaw,
+                    msg.yaw_rate,
+                ),
+                node.navigator.ltp,
+                node.navigator.ground_alt_enu_m,
+            )
+        if isinstance(decoded, Refusal):
+            self._refuse(decoded, now_s)
+            return
+        self.signal.accept(now_s)
+        node.navigator.offboard_setpoint(node.t_s, decoded)
+
+    def _refuse(self, refusal: Refusal, now_s: float) -> None:
+        if self.signal.refused[refusal.kind] == 0 and self._node.flight_log is not None:
+            self._node.flight_log.event(self._node.t_s, "offboard_refused", text=refusal.text)
+        if self.signal.refuse(refusal.kind, now_s):
+            count = self.signal.refused[refusal.kind]
+            self._node.status(mavlink2.MAV_SEVERITY_CRITICAL, f"{refusal.text} ({count} so far)")
+
+    def tick(self, now_s: float) -> None:
+        node = self._node
+        if node.navigator.mode is not FlightMode.OFFBOARD or not node.commander.armed:
+            return
+        timeout_s = node.fcu_params.offboard_loss_s
+        if self.signal.available(now_s, timeout_s) or node.nav is None:
+            return
+        params = node.fcu_params
+        mode = fallback_mode(params.offboard_loss_action, params.manual_loss_action)
+        age = self.signal.age_s(now_s)
+        self.signal.losses += 1
+        refusal = node.navigator.request_mode(node.t_s, node.nav, mode, armed=True)
+        since = "no setpoint yet" if age is None else f"last setpoint {age:.2f} s ago"
+        if node.flight_log is not None:
+            node.flight_log.event(
+                node.t_s, "failsafe", text=f"offboard signal lost ({since}): {mode.px4_name}"
+            )
+        node.status(
+            mavlink2.MAV_SEVERITY_CRITICAL,
+            f"failsafe: offboard signal lost ({since}), {mode.px4_name}"
+            + (f" refused: {refusal}" if refusal else ""),
+        )
+        if refusal is not None and node.navigator.mode is FlightMode.OFFBOARD:
+            # never stay in OFFBOARD without setpoints: hold where the reference stops
+            node.navigator.request_mode(node.t_s, node.nav, FlightMode.HOLD, armed=True)
+        self._heartbeat.send_now(now_s)
