@@ -30,6 +30,7 @@ from gcs.mission_files import (
     to_wpl,
 )
 from gcs.monitor import run_monitor
+from gcs.offboard import DEFAULT_RATE_HZ, TrajectoryFileError, fly_offboard, load_trajectory_csv
 from gcs.param_client import apply_params, get_param, list_params, set_param, to_rows
 from gcs.params_file import ParamsFileError, load_params_file, save_params_file
 from gcs.recording import GcsRecording
@@ -120,6 +121,18 @@ def build_parser() -> argparse.ArgumentParser:
         type=positive_float,
         default=DEFAULT_FLIGHT_TIMEOUT_S,
         help=f"wall seconds for the whole flight (default {DEFAULT_FLIGHT_TIMEOUT_S:g})",
+    )
+    offboard = sub.add_parser(
+        "offboard",
+        help="stream a trajectory CSV (t, px..pz, vx..vz, ax..az NED, optional yaw deg) in"
+        " OFFBOARD mode, then hold; reports the tracking error",
+    )
+    offboard.add_argument("file", type=Path)
+    offboard.add_argument(
+        "--rate",
+        type=positive_float,
+        default=DEFAULT_RATE_HZ,
+        help=f"setpoints per second of wall time (default {DEFAULT_RATE_HZ:g}, as MAVSDK)",
     )
     return parser
 
@@ -270,6 +283,7 @@ def run(args: argparse.Namespace) -> int:
         commands.mode_by_name(args.name)  # refuse a typo before connecting
     if args.command == "fly":
         _checked_mission(args.mission)
+    trajectory = load_trajectory_csv(args.file) if args.command == "offboard" else None
     key = None
     if args.signing_key is not None:
         key = load_key_file(
@@ -290,6 +304,10 @@ def run(args: argparse.Namespace) -> int:
             return run_monitor(link, args.duration)
         if args.command == "fly":
             return _fly(link, args)
+        if trajectory is not None:
+            outcome = fly_offboard(link, trajectory, rate_hz=args.rate, say=_say)
+            _say(f"offboard: {outcome.summary()}")
+            return 0
         return _simple(link, args)
 
 
@@ -297,7 +315,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return run(args)
-    except (MissionFileError, ParamsFileError, SigningKeyError, commands.UnknownModeError) as exc:
+    except (
+        MissionFileError,
+        ParamsFileError,
+        SigningKeyError,
+        TrajectoryFileError,
+        commands.UnknownModeError,
+    ) as exc:
         print(f"mars-gcs: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except GcsError as exc:

@@ -62,8 +62,10 @@ YAW_GAIN_PER_S = 1.0
 YAW_FILTER_RAD_S = 4.0
 """Bandwidth (rad/s) of the yaw-rate filter that gives the yaw acceleration."""
 
-EXTRAPOLATE_MAX_S = 0.5
-"""Longest extrapolation (s, simulated) of a setpoint: ten periods of MAVSDK's 20 Hz stream.
+EXTRAPOLATE_MAX_S = 1.0
+"""Longest extrapolation (s, simulated) of a setpoint: COM_OF_LOSS_T's default, twenty periods
+of MAVSDK's 20 Hz stream. A planner on a loaded machine misses its period now and then (gaps
+of 0.7 s were seen at --speed 1 on two busy cores): the stream's own derivatives bridge them.
 A stream that stops is caught by the offboard-loss failsafe (wall clock); until then the
 target is held where the extrapolation ended, not carried on forever."""
 

@@ -17,7 +17,8 @@ Behaviour, after PX4's:
   max(altitude, NAV_RTL_ALT above home), flies home and lands, LAND descends where it is.
 - OFFBOARD: the streamed setpoints (:meth:`Navigator.offboard_setpoint`) through the
   setpoint follower (fcu.mission.offboard_task); armed on the ground it takes off when a
-  setpoint asks to climb, as PX4 does. Setpoints that came before the switch are not flown.
+  setpoint asks to climb, as PX4 does, and a setpoint brought down to the ground lands it
+  (touchdown as any landing's). Setpoints that came before the switch are not flown.
 - A landing ends at touchdown (landed detector): ``request_disarm`` is set once and the
   reference holds the ground point until the app disarms; the mode stays what it was.
 
@@ -82,6 +83,10 @@ MISSION_ACTIVE = mavlink2.MISSION_STATE_ACTIVE
 MISSION_PAUSED = mavlink2.MISSION_STATE_PAUSED
 MISSION_COMPLETE = mavlink2.MISSION_STATE_COMPLETE
 
+
+# An offboard reference this close to the ground (m) lands the vehicle: the control loop idles
+# the rotors there (fcu.control.loop.GROUND_REF_M), and PX4 disarms a landed offboard vehicle.
+OFFBOARD_GROUND_REF_M = 0.02
 
 # Asked again in the air, these modes carry on; HOLD brakes again (it also stops a reposition).
 _KEEP_WHEN_REPEATED = frozenset({FlightMode.MISSION, FlightMode.RTL, FlightMode.LAND})
@@ -305,7 +310,9 @@ class Navigator:
                 kind = plan.kind
                 arrived = plan.arrived(t_s)
                 climbing = kind is TaskKind.TAKEOFF and not plan.task.arrived(t_s)
-                touchdown = kind is TaskKind.LAND and arrived and landed
+                touchdown = (kind is TaskKind.LAND and arrived and landed) or (
+                    self._mode is FlightMode.OFFBOARD and landed and self._at_ground(reference)
+                )
                 if self._mode is FlightMode.TAKEOFF and arrived:
                     self._mode = FlightMode.HOLD
             self._last_ref = reference
@@ -385,6 +392,14 @@ class Navigator:
             return self._offboard
 
         self._start_plan(t_s, nav, FlightMode.OFFBOARD, [follow])
+
+    def _at_ground(self, reference: FlatReference) -> bool:
+        """An offboard reference that has come down to the ground (the control loop's
+        GROUND_REF_M) and is not climbing: a touchdown once the landing detector agrees."""
+        return (
+            reference.pos_enu_m[2] - self.ground_alt_enu_m <= OFFBOARD_GROUND_REF_M
+            and reference.vel_enu_mps[2] <= 0.0
+        )
 
     def _offboard_takeoff(self, t_s: float, nav: VehicleState) -> None:
         """Armed on the ground in OFFBOARD: leave it when the setpoint asks to climb."""

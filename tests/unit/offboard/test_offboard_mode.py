@@ -112,3 +112,27 @@ def test_setpoints_before_the_switch_are_not_flown_and_hold_brakes_out_of_offboa
     vehicle.setpoint(SetpointTarget(pos_enu_m=(10.0, 0.0, 2.5)))  # ignored out of OFFBOARD
     ref = vehicle.settle(10.0, "after HOLD")
     assert ref.pos_enu_m[0] < 8.0, ref.pos_enu_m
+
+
+def test_a_setpoint_brought_to_the_ground_lands_and_disarms():
+    """In the air in OFFBOARD, a setpoint at the ground (MAVSDK's offboard_position_ned ends
+    at down 0) brings the vehicle down; once the landing detector agrees the navigator asks
+    for the disarm once and reports ON_GROUND, as a landing does (PX4 disarms a landed
+    offboard vehicle)."""
+    vehicle = OffboardVehicle()
+    vehicle.hovering()
+    vehicle.setpoint(SetpointTarget(pos_enu_m=(0.0, 0.0, 2.5)))
+    assert vehicle.offboard() == ACCEPTED
+    disarm_requests = 0
+    for _ in range(round(30.0 / 0.02)):
+        vehicle.setpoint(SetpointTarget(pos_enu_m=(1.0, 0.0, 0.0)))
+        out = vehicle.step()
+        disarm_requests += out.request_disarm
+        if out.request_disarm:
+            vehicle.commander.disarm()
+    assert disarm_requests == 1
+    assert out.landed_state == LANDED_ON_GROUND
+    assert not vehicle.commander.armed
+    # down within the 2 cm at which the reference counts as at the ground (the rotors idle
+    # there), plus the 1 cm of this module
+    assert math.dist(vehicle.nav.pos_enu_m, (1.0, 0.0, 0.0)) < 0.03, vehicle.nav.pos_enu_m
