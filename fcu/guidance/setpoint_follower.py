@@ -37,9 +37,10 @@ from sim_bridge.common.fast_init import fast_init
 OptVec3 = tuple[float | None, float | None, float | None]
 """A vector whose axes may each be absent (the setpoint does not constrain that axis)."""
 
-POSITION_GAIN_PER_S = 0.5
-"""k_p (1/s). With k_v = 2 /s and the 8 rad/s filter the linear loop's poles are real or well
-damped (a quarter of k_v): a position step is flown without overshoot (a unit test checks)."""
+POSITION_GAIN_PER_S = 0.8
+"""k_p (1/s). With k_v = 2 /s and the 8 rad/s filter the linear loop's slowest poles are
+-1.5 +- 1.7j and -1.7 /s: the last metres of a step close in about 2 s, and the shaping's stop
+(see BRAKE_FRACTION) comes in without overshoot (a unit test checks)."""
 
 VELOCITY_GAIN_PER_S = 2.0
 """k_v (1/s): a velocity step settles in about 2 s, a quarter of the acceleration filter's
@@ -198,8 +199,11 @@ class SetpointFollower:
         dt = t_s - self._t_s
         if dt <= 0.0:
             return self.reference()
+        # the command from the state and the target at the state's own time, integrated over
+        # the step: evaluated at the step's end it would lag the target by one step (3 mm at
+        # 1.2 m/s and 400 Hz)
+        acc_cmd, jerk_cmd = self._acceleration_command(self._t_s)
         self._t_s = t_s
-        acc_cmd, jerk_cmd = self._acceleration_command(t_s)
         self._integrate(dt, acc_cmd, jerk_cmd)
         self._integrate_yaw(dt)
         return self.reference()
@@ -211,7 +215,8 @@ class SetpointFollower:
         target = self._target
         if target is None:  # nothing yet: stop and hold (PX4's first cycle after the switch)
             return (None, None, None), (0.0, 0.0, 0.0), (None, None, None), [0.0, 0.0, 0.0]
-        tau = min(max(t_s - self._received_t_s, 0.0), EXTRAPOLATE_MAX_S)
+        # a setpoint received during the step being integrated is taken back to its start
+        tau = min(max(t_s - self._received_t_s, -EXTRAPOLATE_MAX_S), EXTRAPOLATE_MAX_S)
         pos, vel, acc = (
             _axes(target.pos_enu_m),
             _axes(target.vel_enu_mps),

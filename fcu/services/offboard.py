@@ -7,10 +7,13 @@ counted and said by STATUSTEXT (each kind at most once a second), never flown, a
 of life. SET_ATTITUDE_TARGET is refused the same way: this vehicle has no attitude-level
 offboard path. Each tick (wall clock) checks the signal in OFFBOARD: older than COM_OF_LOSS_T,
 armed, the vehicle falls back (COM_OBL_RC_ACT / NAV_RCL_ACT), says so (CRITICAL) and
-heartbeats the new mode at once.
+heartbeats the new mode at once; not while frames wait unread on a ground link (this process
+was descheduled: on a loaded machine it can miss a second, and the setpoints are there).
 """
 
 from __future__ import annotations
+
+import select
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -95,6 +98,11 @@ class OffboardService:
             count = self.signal.refused[refusal.kind]
             self._node.status(mavlink2.MAV_SEVERITY_CRITICAL, f"{refusal.text} ({count} so far)")
 
+    def _ground_data_waiting(self) -> bool:
+        """Frames from a ground link wait unread: the silence is this process's own."""
+        ready, _, _ = select.select(list(self._node.links.ground()), [], [], 0.0)
+        return bool(ready)
+
     def tick(self, now_s: float) -> None:
         node = self._node
         if node.navigator.mode is not FlightMode.OFFBOARD or not node.commander.armed:
@@ -102,6 +110,8 @@ class OffboardService:
         timeout_s = node.fcu_params.offboard_loss_s
         if self.signal.available(now_s, timeout_s) or node.nav is None:
             return
+        if self._ground_data_waiting():
+            return  # this process was descheduled: the setpoints wait unread in the socket
         params = node.fcu_params
         mode = fallback_mode(params.offboard_loss_action, params.manual_loss_action)
         age = self.signal.age_s(now_s)

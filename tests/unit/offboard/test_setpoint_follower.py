@@ -140,7 +140,7 @@ def circle(t_s: float, radius_m: float = 3.0, rate_rad_s: float = 0.4):
 def test_a_smooth_stream_within_the_limits_is_followed_with_its_feed_forward():
     """Given a p/v/a circle (3 m radius, 0.4 rad/s: 1.2 m/s, 0.48 m/s^2) streamed at 20 Hz,
     then, once the first samples have given it the stream's jerk (after 5 s), the reference
-    stays within 1 cm of the stream between the samples (extrapolated with its own
+    stays within 3 mm of the stream between the samples (extrapolated with its own
     derivatives), below the vehicle's own tracking error in gusts (several cm)."""
     p, v, a = circle(0.0)
     start = FlatReference(p, v, a, (0.0,) * 3, (0.0,) * 3, 0.0, 0.0, 0.0)
@@ -153,7 +153,7 @@ def test_a_smooth_stream_within_the_limits_is_followed_with_its_feed_forward():
         ref = follower.update(t)
         if t > 5.0:
             worst = max(worst, math.dist(ref.pos_enu_m, circle(t)[0]))
-    assert worst < 0.01, worst
+    assert worst < 0.003, worst
 
 
 def test_a_stale_setpoint_is_not_extrapolated_forever():
