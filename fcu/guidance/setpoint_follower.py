@@ -85,15 +85,16 @@ class SetpointTarget:
     yaw_rad: float | None = None  # absolute heading; None holds the reference's
     yaw_rate_rad_s: float | None = None  # None is no yaw rate (PX4: NaN rate is 0)
 
-    def wants_climb(self, pos_enu_m: tuple[float, float, float]) -> bool:
-        """PX4's take-off wish: a position above ``pos_enu_m``, or an upward velocity or
-        acceleration."""
+    def wants_climb(self, pos_enu_m: tuple[float, float, float], margin_m: float) -> bool:
+        """PX4's take-off wish: a position more than ``margin_m`` above ``pos_enu_m`` (a
+        setpoint at the ground is no wish, whatever the navigation noise), or an upward
+        velocity or acceleration."""
         pos, vel, acc = self.pos_enu_m, self.vel_enu_mps, self.acc_enu_mps2
         up = pos[2] if pos is not None else None
         vz = vel[2] if vel is not None else None
         az = acc[2] if acc is not None else None
         return (
-            (up is not None and up > pos_enu_m[2])
+            (up is not None and up > pos_enu_m[2] + margin_m)
             or (vz is not None and vz > 0.0)
             or (az is not None and az > 0.0)
         )

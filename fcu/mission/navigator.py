@@ -56,7 +56,7 @@ from fcu.mission.flight_tasks import (
     takeoff_task,
 )
 from fcu.mission.items import MissionItem
-from fcu.mission.landing_detector import LandingDetector
+from fcu.mission.landing_detector import ALT_MARGIN_M, LandingDetector
 from fcu.mission.nav_params import NavParams
 from fcu.mission.offboard_task import OffboardTask, follower_limits
 from sim_bridge.common.fast_init import fast_init
@@ -404,7 +404,7 @@ class Navigator:
     def _offboard_takeoff(self, t_s: float, nav: VehicleState) -> None:
         """Armed on the ground in OFFBOARD: leave it when the setpoint asks to climb."""
         latest = self._offboard_target
-        if latest is None or not latest[1].wants_climb(nav.pos_enu_m):
+        if latest is None or not latest[1].wants_climb(nav.pos_enu_m, ALT_MARGIN_M):
             return
         start = FlatReference.hold(nav.pos_enu_m, nav.euler_rad[2])
         self._leave_ground(start)
