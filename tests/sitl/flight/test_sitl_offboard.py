@@ -211,8 +211,9 @@ def test_offboard_10_m_steps_in_gusts_then_the_stream_stops_at_speed_5(tmp_path:
 
 def test_offboard_refusals_acks_and_the_loss_fallback_at_speed_1() -> None:
     """Given a vehicle on the pad at --speed 1: invalid setpoints (FORCE_SET with an
-    acceleration, frame LOCAL_OFFSET_NED, NaN position, yaw alone) are each refused by
-    STATUSTEXT and are no proof of life: OFFBOARD is accepted disarmed (PX4's table) but arming
+    acceleration, frame LOCAL_OFFSET_NED, NaN position, yaw alone, and SET_ATTITUDE_TARGET,
+    which has no attitude-level path here) are each refused by STATUSTEXT and are no proof of
+    life: OFFBOARD is accepted disarmed (PX4's table) but arming
     in it is TEMPORARILY_REJECTED, one ACK per command; armed in Hold, OFFBOARD without a stream
     is TEMPORARILY_REJECTED too. With a stream it is accepted and the vehicle takes off; when
     the stream stops, Return comes within COM_OF_LOSS_T + 0.5 s of wall time."""
@@ -229,6 +230,10 @@ def test_offboard_refusals_acks_and_the_loss_fallback_at_speed_1() -> None:
         for fields, text in invalid:
             planner.stream_for(0.2, **fields)
             gs.wait_statustext(text)
+        # attitude + thrust (MAVSDK's set_attitude: type_mask 7, rates ignored)
+        gs.mav.set_attitude_target_send(0, gs.target_system, 1, 7, [1.0, 0.0, 0.0, 0.0],
+                                        0.0, 0.0, 0.0, 0.6)  # fmt: skip
+        gs.wait_statustext("SET_ATTITUDE_TARGET refused")
         ack = gs.set_mode(6, 0)
         assert ack.result == ACCEPTED, ack  # disarmed: always accepted
         extra = gs.poll("COMMAND_ACK", lambda m: m.command == SET_MODE, timeout_s=0.5)
