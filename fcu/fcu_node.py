@@ -305,7 +305,9 @@ class FcuNode:
             nav_ok=self._arm_check().nav_ok,
             sim_link_ok=not self.sim_watch.lost and self.sim_watch.last_seen_s is not None,
             imu_ok=self.sim_watch.last_seen_s is not None,
-            arming_checks_ok=True,
+            # PX4: the pre-arm bit is the current mode's; OFFBOARD arms only with its signal
+            arming_checks_ok=self.navigator.mode is not FlightMode.OFFBOARD
+            or self.commander.offboard_available(),
             stalls=self.counters.stalls,
             system_status=system_state(self.commander.armed, self.sim_watch.lost),
             comm_errors=self.comm_errors(),

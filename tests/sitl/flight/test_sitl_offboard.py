@@ -38,6 +38,7 @@ SET_MODE = mavlink2.MAV_CMD_DO_SET_MODE
 ACCEPTED = mavlink2.MAV_RESULT_ACCEPTED
 TEMPORARILY_REJECTED = mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
 OFFBOARD_CUSTOM_MODE = 6 << 16
+PREARM = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
 LOSS_T_S = FcuParams().offboard_loss_s
 LOSS_SLACK_S = 0.5
 TILT_LIMIT_DEG = FlatGains().tilt_max_deg
@@ -240,7 +241,15 @@ def test_offboard_refusals_acks_and_the_loss_fallback_at_speed_1() -> None:
         assert extra is None, f"a second COMMAND_ACK for one DO_SET_MODE: {extra}"
         gs.wait("HEARTBEAT", lambda m: m.custom_mode == OFFBOARD_CUSTOM_MODE, timeout_s=3.0,
                 what="HEARTBEAT custom_mode 6 << 16")  # fmt: skip
-        ack = gs.command(ARM, 1.0)
+        # the pre-arm bit of SYS_STATUS is OFFBOARD's now, clear without the signal (PX4):
+        # a ground station that waits for it would not send the arm at all
+        gs.wait(
+            "SYS_STATUS",
+            lambda m: not m.onboard_control_sensors_health & PREARM,
+            timeout_s=3.0,
+            what="SYS_STATUS with the pre-arm bit clear in OFFBOARD",
+        )
+        ack = gs.command(ARM, 1.0, when_armable=False)
         assert ack.result == TEMPORARILY_REJECTED, ack
         gs.wait_statustext("no offboard signal")
         assert gs.set_mode(4, 3).result == ACCEPTED  # Hold
