@@ -68,9 +68,19 @@ class Planner:
         mask: int = MASK_POSITION,
         frame: int = mavlink2.MAV_FRAME_LOCAL_NED,
         yaw_rad: float = 0.0,
+        time_boot_ms: int = 0,
     ) -> None:
         self.gs.mav.set_position_target_local_ned_send(
-            0, self.gs.target_system, 1, frame, mask, *pos_ned, *vel_ned, *acc_ned, yaw_rad, 0.0
+            time_boot_ms,
+            self.gs.target_system,
+            1,
+            frame,
+            mask,
+            *pos_ned,
+            *vel_ned,
+            *acc_ned,
+            yaw_rad,
+            0.0,
         )
         now = time.monotonic()
         if self.sent:
@@ -277,6 +287,8 @@ CIRCLE_RATE_RAD_S = 0.4  # 1.2 m/s, 0.48 m/s^2: within NAV_SPEED and NAV_ACCEL
 RAMP_S = 5.0  # the angular rate ramps in (and out) smoothly: the stream starts at rest
 STREAM_S = 60.0
 FOLLOW_RMSE_M = 0.01
+LATE_S = 0.05  # 10 ms of wall time at 5x: two telemetry periods late is a descheduled planner
+LATE_FRACTION = 0.2
 ALT_M = 5.0
 
 
@@ -360,7 +372,8 @@ def test_a_smooth_stream_is_tracked_within_twice_the_mission_rmse(tmp_path: Path
             if msg is not last:
                 last = msg
                 p, v, a = circle_ned(max(now_s - t0_s, 0.0), centre)
-                planner.send(p, v, a, mask=MASK_PVA)
+                # the stamp it is for, in time_boot_ms (which PX4 and this FCU do not read)
+                planner.send(p, v, a, mask=MASK_PVA, time_boot_ms=msg.time_boot_ms)
             gs.receive(0.005)
         assert gs.set_mode(4, 3).result == ACCEPTED
     truth = TruthTrack.read(sitl.log_path)
@@ -387,7 +400,11 @@ def test_a_smooth_stream_is_tracked_within_twice_the_mission_rmse(tmp_path: Path
     ]
     ref_times = [t for t, _ in refs]
     follow_errors, stream_errors = [], []
+    late = 0
     for (t_a, m), (t_b, _) in zip(received, [*received[1:], (t0_s + STREAM_S, None)], strict=True):
+        if t_a - m["time_boot_ms"] * 1e-3 > LATE_S:
+            late += 1  # the planner was descheduled: its setpoint is for a moment long past
+            continue
         lo, hi = bisect.bisect_left(ref_times, t_a), bisect.bisect_right(ref_times, t_b)
         for t, r in refs[lo:hi]:
             tau = t - t_a
@@ -402,7 +419,7 @@ def test_a_smooth_stream_is_tracked_within_twice_the_mission_rmse(tmp_path: Path
         f" {len(offboard_errors)} steps; reference vs stream RMSE"
         f" {1e3 * rmse(follow_errors):.1f} mm; truth vs stream RMSE"
         f" {1e3 * rmse(stream_errors):.1f} mm, max {1e3 * max(stream_errors):.1f} mm;"
-        f" {len(received)} setpoints"
+        f" {len(received)} setpoints, {late} late"
     )
     assert len(offboard_errors) > 0.9 * STREAM_S * 400, len(offboard_errors)
     assert rmse(offboard_errors) <= 2.0 * rmse(mission_errors), (
@@ -411,5 +428,9 @@ def test_a_smooth_stream_is_tracked_within_twice_the_mission_rmse(tmp_path: Path
     )
     # the reference follows the stream: 1.3 mm worst between setpoints 0.05 s apart and 5 mm
     # 0.25 s apart in the unit tests (10 Hz of simulated time here), plus the jitter of the
-    # telemetry stamps the planner paces itself by (3.2 mm RMS was measured)
+    # telemetry stamps the planner paces itself by (3.2 mm RMS was measured). Setpoints that
+    # arrive more than LATE_S after the moment they are for (the planner shares two busy
+    # cores with the simulation) are the planner's error, not the vehicle's: left out, and
+    # there must be few of them for the run to say anything
+    assert late <= LATE_FRACTION * len(received), (late, len(received))
     assert rmse(follow_errors) <= FOLLOW_RMSE_M, rmse(follow_errors)
