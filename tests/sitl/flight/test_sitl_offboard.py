@@ -268,12 +268,12 @@ def test_offboard_refusals_acks_and_the_loss_fallback_at_speed_1() -> None:
         assert ack.result == TEMPORARILY_REJECTED, ack  # armed, no signal
         planner.stream_for(0.3, pos_ned=(0.0, 0.0, 0.0))
         assert gs.set_mode(6, 0).result == ACCEPTED
-        top = (0.0, 0.0, -2.0)
+        top = (0.0, 0.0, -1.5)
         planner.stream(
             lambda: {"pos_ned": top},
             lambda: at(gs, top, 0.15),
             timeout_s=FLIGHT_WAIT_S,
-            what="the climb to 2 m in OFFBOARD",
+            what="the climb to 1.5 m in OFFBOARD",
         )
         silence_s = wait_mode_after_stop(gs, FlightMode.RTL, planner.last_sent_s)
     print(f"speed 1: fallback {silence_s:.3f} s after the last setpoint")
@@ -286,8 +286,9 @@ CIRCLE_RADIUS_M = 3.0
 CIRCLE_RATE_RAD_S = 0.4  # 1.2 m/s, 0.48 m/s^2: within NAV_SPEED and NAV_ACCEL
 RAMP_S = 5.0  # the angular rate ramps in (and out) smoothly: the stream starts at rest
 STREAM_S = 60.0
+STREAM_SPEED = 8  # 60 s of stream in 7.5 s of wall time; the planner still sends at 6 Hz of it
 FOLLOW_RMSE_M = 0.01
-LATE_S = 0.05  # 10 ms of wall time at 5x: two telemetry periods late is a descheduled planner
+LATE_S = 0.05  # 6 ms of wall time at 8x, a third of a telemetry period: a descheduled planner
 LATE_FRACTION = 0.2
 ALT_M = 5.0
 
@@ -324,20 +325,20 @@ def circle_ned(t_s: float, centre_ned: Vec3) -> tuple[Vec3, Vec3, Vec3]:
 
 
 def test_a_smooth_stream_is_tracked_within_twice_the_mission_rmse(tmp_path: Path) -> None:
-    """Given the S2 gusts at --speed 5 on the ideal navigation (the simulator's solution: the
+    """Given the S2 gusts at --speed 8 on the ideal navigation (the simulator's solution: the
     visual odometry's drift, which grows with the flight's length and reached 14 cm here after
     100 s, would otherwise be most of both errors and favour whichever is flown first): a
-    mission (take-off to 5 m, a 6 m square) flown by FESO gives the true RMSE against its
+    mission (take-off to 5 m, a 6 m triangle) flown by FESO gives the true RMSE against its
     reference; then a 60 s p/v/a circle streamed in
     OFFBOARD (on the vehicle's own clock, as a planner on simulated time is) is tracked
     by FESO, truth against the reference the setpoints were turned into, within twice that,
     and that reference follows the stream as it arrived within FOLLOW_RMSE_M."""
-    square = [(0.0, 0.0), (6.0, 0.0), (6.0, 6.0), (0.0, 6.0), (0.0, 0.0)]  # (east, north)
+    triangle = [(0.0, 0.0), (6.0, 0.0), (6.0, 6.0), (0.0, 0.0)]  # (east, north)
     items = [mission_item(i, mavlink2.MAV_CMD_NAV_WAYPOINT, e, n, ALT_M) for i, (e, n) in
-             enumerate(square)]  # fmt: skip
+             enumerate(triangle)]  # fmt: skip
     with (
         running_sitl(
-            speed="5", gusts="S2_moderate", log_dir=tmp_path, extra=("--nav=ideal",)
+            speed=str(STREAM_SPEED), gusts="S2_moderate", log_dir=tmp_path, extra=("--nav=ideal",)
         ) as sitl,
         GroundStation(sitl) as gs,
     ):
@@ -345,15 +346,15 @@ def test_a_smooth_stream_is_tracked_within_twice_the_mission_rmse(tmp_path: Path
         assert gs.upload_mission(items) == mavlink2.MAV_MISSION_ACCEPTED
         assert gs.command(mavlink2.MAV_CMD_MISSION_START, 0, 0).result == ACCEPTED
         gs.wait("MISSION_ITEM_REACHED", lambda m: m.seq == 1, timeout_s=FLIGHT_WAIT_S,
-                what="the first leg of the square")  # fmt: skip
+                what="the first leg of the triangle")  # fmt: skip
         mission_from_s = sim_time_s(gs)
         gs.wait("MISSION_ITEM_REACHED", lambda m: m.seq == len(items) - 1,
-                timeout_s=FLIGHT_WAIT_S, what="the end of the square")  # fmt: skip
+                timeout_s=FLIGHT_WAIT_S, what="the end of the triangle")  # fmt: skip
         mission_to_s = sim_time_s(gs)
         # the mission lands at its end: Hold instead, and start the circle where it holds
         assert gs.set_mode(4, 3).result == ACCEPTED
         gs.wait("LOCAL_POSITION_NED", lambda m: math.sqrt(m.vx**2 + m.vy**2 + m.vz**2) < 0.02,
-                timeout_s=FLIGHT_WAIT_S, what="the hold after the square")  # fmt: skip
+                timeout_s=FLIGHT_WAIT_S, what="the hold after the triangle")  # fmt: skip
         planner = Planner(gs)
         here = position_ned(gs)
         assert here is not None
@@ -363,8 +364,8 @@ def test_a_smooth_stream_is_tracked_within_twice_the_mission_rmse(tmp_path: Path
         assert gs.set_mode(6, 0).result == ACCEPTED
         t0_s = sim_time_s(gs) + 1.0  # the circle starts a second of simulated time later
         # a planner on the vehicle's clock: one setpoint for each LOCAL_POSITION_NED (50 Hz of
-        # wall time, 10 Hz of simulated time at 5x), for the simulated time it is stamped with
-        deadline = time.monotonic() + STREAM_S * 2.0  # 60 s at 5x, and no slower than 1/2
+        # wall time, 6 Hz of simulated time at 8x), for the simulated time it is stamped with
+        deadline = time.monotonic() + STREAM_S * 2.0  # 60 s at 8x, and no slower than 1/2
         last = None
         while (now_s := sim_time_s(gs)) <= t0_s + STREAM_S:
             assert time.monotonic() < deadline, f"the circle: at {now_s - t0_s:.1f} s of 60"

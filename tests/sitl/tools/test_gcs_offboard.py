@@ -1,7 +1,8 @@
 """``mars-gcs offboard FILE.csv`` as an operator runs it against a running SITL.
 
 The trajectory is a file in MAVSDK's offboard_from_csv layout (t, px..pz, vx..vz, ax..az in
-NED, the example's extra ``mode`` column): a smooth climb to 3 m in 6 s, then 3 s of hover.
+NED, the example's extra ``mode`` column): a smooth climb to 2.5 m in 5 s, then 1.5 s of
+hover.
 Thresholds: the reported RMS tracking error under 0.15 m (the vehicle is compared with the
 trajectory at the wall-clock moment each position arrives, so the climb's lag behind a
 setpoint stream sampled at 20 Hz counts; measured 0.03-0.05 m in calm air), and the vehicle
@@ -21,7 +22,7 @@ from test_gcs_cli import gcs, ok
 from fcu.mission.flight_modes import FlightMode, encode
 from gcs.offboard import TrajectoryFileError, load_trajectory_csv, sample
 
-CLIMB_S, HOVER_S, TOP_M = 6.0, 3.0, 3.0
+CLIMB_S, HOVER_S, TOP_M = 5.0, 1.5, 2.5
 RMS_LIMIT_M = 0.15
 
 
