@@ -112,6 +112,16 @@ class FcuParams:
         " for an offboard loss that asks for a manual mode: 1 Hold, 2 Return, 3 Land",
         integer=True,
     )
+    # PX4's hover thrust: SET_ATTITUDE_TARGET's normalised thrust is thrust / MPC_THR_HOVER
+    # times g_m along the body's up axis (fcu.offboard.setpoints.decode_attitude)
+    hover_thrust: float = param(
+        0.5,
+        name="MPC_THR_HOVER",
+        minimum=0.1,
+        maximum=0.8,
+        unit="norm",
+        description="collective thrust (0..1) that hovers, for offboard attitude setpoints",
+    )
     # PX4's SYS_FAILURE_EN (default 0; PX4 wants a reboot, here it acts at once): MAVSDK's
     # Failure plugin reads it before it sends MAV_CMD_INJECT_FAILURE
     failure_injection: int = param(

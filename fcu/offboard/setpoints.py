@@ -1,5 +1,8 @@
 """Offboard setpoint messages: decoded, validated and put in the flight frame (pure).
 
+SET_ATTITUDE_TARGET with an attitude and a thrust becomes the acceleration it asks for
+(:func:`decode_attitude`); body-rate setpoints are refused.
+
 SET_POSITION_TARGET_LOCAL_NED (frames LOCAL_NED 1 and BODY_NED 8) and
 SET_POSITION_TARGET_GLOBAL_INT (frames GLOBAL_INT 5, GLOBAL_RELATIVE_ALT_INT 6,
 GLOBAL_TERRAIN_ALT_INT 11) become a :class:`fcu.guidance.setpoint_follower.SetpointTarget` in
@@ -30,8 +33,11 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fcu.guidance.setpoint_follower import OptVec3, SetpointTarget
 from sim_bridge.common.frames import (
+    euler_zyx_from_quat,
     frd_to_flu,
     quat_from_euler_zyx,
+    quat_ned_frd_to_enu_flu,
+    quat_normalize,
     quat_rotate,
 )
 from sim_bridge.common.geodesy import DEGE7_PER_DEG, GeoPoint, LocalTangentPlane
@@ -232,3 +238,66 @@ def decode_global_int(
     vel = _ned_to_enu_axes(_per_axis(msg.vel_ned_mps, IGNORE_VEL, mask))
     acc = _ned_to_enu_axes(_per_axis(msg.acc_ned_mps2, IGNORE_ACC, mask))
     return _finish(GLOBAL_NAME, mask, pos, vel, acc, msg.yaw_rad, msg.yaw_rate_rad_s)
+
+
+# SET_ATTITUDE_TARGET type_mask bits (ATTITUDE_TARGET_TYPEMASK)
+IGNORE_ROLL_RATE = 1
+IGNORE_PITCH_RATE = 2
+IGNORE_YAW_RATE_BODY = 4
+THRUST_BODY_SET = 32
+IGNORE_THROTTLE = 64
+IGNORE_ATTITUDE = 128
+ATTITUDE_NAME = "SET_ATTITUDE_TARGET"
+MIN_QUATERNION_NORM = 1e-3  # PX4's documented check: a zero quaternion is no attitude
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeSetpoint:
+    """The fields of SET_ATTITUDE_TARGET: q (w, x, y, z) of body FRD in NED, FRD body rates
+    (rad/s) and the normalised collective thrust (0..1)."""
+
+    type_mask: int
+    q_ned_frd: tuple[float, float, float, float]
+    body_rates_frd_rad_s: Vec3
+    thrust: float
+
+
+def decode_attitude(
+    msg: AttitudeSetpoint, gravity_mps2: float, hover_thrust: float
+) -> SetpointTarget | Refusal:
+    """SET_ATTITUDE_TARGET with an attitude and a thrust, as the acceleration they ask for.
+
+    The coaxial vehicle's flat law flies accelerations, not attitudes: the thrust along the
+    attitude's body up axis, thrust / ``hover_thrust`` times g_m (PX4's raw collective thrust
+    with MPC_THR_HOVER at hover), less gravity, is an acceleration setpoint in ENU, and the
+    attitude's heading its yaw. The reference generator then keeps it within NAV_ACCEL (so the
+    tilt within its limit) and NAV_SPEED: a held attitude accelerates the vehicle up to the
+    speed limit and no further, as a pilot's stick would not. Refused: body-rate setpoints
+    (attitude ignored), a thrust vector (THRUST_BODY_SET), no thrust, a thrust outside 0..1, a
+    quaternion that is not finite or (almost) zero.
+    """
+    mask = int(msg.type_mask)
+    if mask & IGNORE_ATTITUDE:
+        return Refusal("rates", f"{ATTITUDE_NAME} refused: body-rate setpoints are not supported")
+    if mask & THRUST_BODY_SET:
+        return Refusal("thrust", f"{ATTITUDE_NAME} refused: a thrust vector is not supported")
+    if mask & IGNORE_THROTTLE:
+        return Refusal("thrust", f"{ATTITUDE_NAME} refused: no thrust (throttle ignored)")
+    q = tuple(float(c) for c in msg.q_ned_frd)
+    if not all(map(math.isfinite, q)) or math.sqrt(sum(c * c for c in q)) < MIN_QUATERNION_NORM:
+        return Refusal("not finite", f"{ATTITUDE_NAME} refused: the quaternion is not an attitude")
+    thrust = float(msg.thrust)
+    if not (math.isfinite(thrust) and 0.0 <= thrust <= 1.0):
+        return Refusal("thrust", f"{ATTITUDE_NAME} refused: thrust {thrust!r} is not in 0..1")
+    yaw_rate = None
+    if not mask & IGNORE_YAW_RATE_BODY:
+        rate = float(msg.body_rates_frd_rad_s[2])
+        if not math.isfinite(rate):
+            return Refusal("not finite", f"{ATTITUDE_NAME} refused: yaw rate is not a number")
+        yaw_rate = -rate  # FRD z is down: a positive FRD yaw rate turns clockwise from above
+    q_enu_flu = quat_normalize(quat_ned_frd_to_enu_flu((q[0], q[1], q[2], q[3])))
+    up_enu = quat_rotate(q_enu_flu, (0.0, 0.0, 1.0))
+    specific = thrust / hover_thrust * gravity_mps2
+    acc = (specific * up_enu[0], specific * up_enu[1], specific * up_enu[2] - gravity_mps2)
+    heading = euler_zyx_from_quat(q_enu_flu)[2]
+    return SetpointTarget(acc_enu_mps2=acc, yaw_rad=heading, yaw_rate_rad_s=yaw_rate)

@@ -4,11 +4,12 @@ SET_POSITION_TARGET_LOCAL_NED and SET_POSITION_TARGET_GLOBAL_INT are decoded by
 fcu.offboard.setpoints; a valid one is proof of life (fcu.offboard.signal, wall clock) whatever
 the mode, and is handed to the navigator, which flies it only in OFFBOARD. A refused one is
 counted and said by STATUSTEXT (each kind at most once a second), never flown, and is no proof
-of life. SET_ATTITUDE_TARGET is refused the same way: this vehicle has no attitude-level
-offboard path. Each tick (wall clock) checks the signal in OFFBOARD: older than COM_OF_LOSS_T,
-armed, the vehicle falls back (COM_OBL_RC_ACT / NAV_RCL_ACT), says so (CRITICAL) and
-heartbeats the new mode at once; not while frames wait unread on a ground link (this process
-was descheduled: on a loaded machine it can miss a second, and the setpoints are there).
+of life. SET_ATTITUDE_TARGET with an attitude and a thrust is flown as the acceleration it asks
+for (body-rate setpoints are refused). Each tick (wall clock) checks the signal in OFFBOARD:
+older than COM_OF_LOSS_T, armed, the vehicle falls back (COM_OBL_RC_ACT / NAV_RCL_ACT), says
+so (CRITICAL) and heartbeats the new mode at once; not while frames wait unread on a ground
+link (this process was descheduled: on a loaded machine it can miss a second, and the
+setpoints are there).
 """
 
 from __future__ import annotations
@@ -19,21 +20,19 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fcu.mission.flight_modes import FlightMode
 from fcu.offboard.setpoints import (
+    AttitudeSetpoint,
     GlobalIntSetpoint,
     LocalNedSetpoint,
     Refusal,
+    decode_attitude,
     decode_global_int,
     decode_local_ned,
 )
 from fcu.offboard.signal import OffboardSignal, fallback_mode
 from fcu.services.base import NodeContext
 from fcu.services.heartbeat import HeartbeatService
+from sim_bridge.plant.vehicle import VehicleParams
 from sim_bridge.wire.link import UdpLink
-
-ATTITUDE_REFUSAL = Refusal(
-    "attitude",
-    "SET_ATTITUDE_TARGET refused: attitude and rate offboard control is not supported",
-)
 
 
 class OffboardService:
@@ -53,9 +52,17 @@ class OffboardService:
         node = self._node
         kind = msg.get_type()
         if kind == "SET_ATTITUDE_TARGET":
-            self._refuse(ATTITUDE_REFUSAL, now_s)
-            return
-        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+            decoded = decode_attitude(
+                AttitudeSetpoint(
+                    msg.type_mask,
+                    (msg.q[0], msg.q[1], msg.q[2], msg.q[3]),
+                    (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate),
+                    msg.thrust,
+                ),
+                node.params.table(VehicleParams).gravity_mps2,
+                node.fcu_params.hover_thrust,
+            )
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
             euler = node.nav.euler_rad if node.nav is not None else (0.0, 0.0, 0.0)
             decoded = decode_local_ned(
                 LocalNedSetpoint(

@@ -43,6 +43,7 @@ LOSS_T_S = FcuParams().offboard_loss_s
 LOSS_SLACK_S = 0.5
 TILT_LIMIT_DEG = FlatGains().tilt_max_deg
 OVERSHOOT_FRACTION = 0.10
+ATTITUDE_S = 3.0  # simulated seconds of a held roll
 FLIGHT_WAIT_S = 60.0  # wall time for one leg of a few simulated seconds on a loaded machine
 
 Vec3 = tuple[float, float, float]
@@ -172,7 +173,8 @@ def test_offboard_10_m_steps_in_gusts_then_the_stream_stops_at_speed_5(tmp_path:
     """Given OFFBOARD at 5 m in the S2 gusts at --speed 5, when the planner steps the position
     10 m east and then 10 m north, then the true track overshoots neither step by more than
     10 % and never tilts beyond FLT_TILT_MAX, POSITION_TARGET_LOCAL_NED echoes the reference
-    arriving at the setpoint; when the planner then falls silent, the vehicle falls back to
+    arriving at the setpoint; SET_ATTITUDE_TARGET rolled 20 deg right facing north accelerates
+    the vehicle east within the tilt limit; when the planner then falls silent, it falls back to
     Return (COM_OBL_RC_ACT 0 without manual control: NAV_RCL_ACT 2) within COM_OF_LOSS_T
     + 0.5 s of wall time, however fast simulated time runs."""
     steps = [(0.0, 10.0, -5.0), (10.0, 10.0, -5.0)]
@@ -198,12 +200,35 @@ def test_offboard_10_m_steps_in_gusts_then_the_stream_stops_at_speed_5(tmp_path:
             echo = gs.latest["POSITION_TARGET_LOCAL_NED"]
             assert math.dist((echo.x, echo.y, echo.z), target) < 0.05, echo
             windows.append((start_s, sim_time_s(gs)))
+        # attitude + thrust (MAVSDK's set_attitude, type_mask 7): level at hover thrust, then
+        # 20 deg to the right facing north, which asks for 1.35 m/s^2 east (NAV_ACCEL clips it)
+        level = (1.0, 0.0, 0.0, 0.0)
+        right = (math.cos(math.radians(10.0)), math.sin(math.radians(10.0)), 0.0, 0.0)
+        attitude_from_s = 0.0
+        for q, sim_s in ((level, 1.0), (right, ATTITUDE_S)):
+            start_s = sim_time_s(gs)
+            deadline = time.monotonic() + FLIGHT_WAIT_S
+            while sim_time_s(gs) - start_s < sim_s:
+                assert time.monotonic() < deadline, "the attitude setpoints: sim time stalled"
+                gs.mav.set_attitude_target_send(0, gs.target_system, 1, 7, q, 0.0, 0.0, 0.0, 0.5)
+                planner.last_sent_s = time.monotonic()
+                gs.receive(PERIOD_S)
+            attitude_from_s = start_s
+        attitude_to_s = sim_time_s(gs)
         stopped = planner.last_sent_s
         silence_s = wait_mode_after_stop(gs, FlightMode.RTL, stopped)
         gs.wait_statustext("offboard signal lost")
     print(f"speed 5: fallback {silence_s:.3f} s after the last setpoint")
     assert LOSS_T_S - 0.05 <= silence_s <= LOSS_T_S + LOSS_SLACK_S, silence_s
     truth = TruthTrack.read(sitl.log_path)
+    rolled = truth.between(attitude_from_s, attitude_to_s)
+    east_mps = rolled[-1].vel_enu_mps[0] - rolled[0].vel_enu_mps[0]
+    tilt_deg, _ = truth.max_tilt_deg(attitude_from_s, attitude_to_s)
+    print(f"attitude: +{east_mps:.2f} m/s east in {rolled[-1].t_s - rolled[0].t_s:.1f} s,"
+          f" max tilt {tilt_deg:.1f} deg")  # fmt: skip
+    # ATTITUDE_S of simulated time at NAV_ACCEL (1 m/s^2, the ramp in ~0.5 s): over 1 m/s east
+    assert east_mps > 1.0, east_mps
+    assert tilt_deg <= TILT_LIMIT_DEG, tilt_deg
     starts = [(0.0, 0.0), (0.0, 10.0)]  # (north, east) where each step starts
     for (north0, east0), target, (t0, t1) in zip(starts, steps, windows, strict=True):
         direction = (target[0] - north0, target[1] - east0)
@@ -222,12 +247,12 @@ def test_offboard_10_m_steps_in_gusts_then_the_stream_stops_at_speed_5(tmp_path:
 
 def test_offboard_refusals_acks_and_the_loss_fallback_at_speed_1() -> None:
     """Given a vehicle on the pad at --speed 1: invalid setpoints (FORCE_SET with an
-    acceleration, frame LOCAL_OFFSET_NED, NaN position, yaw alone, and SET_ATTITUDE_TARGET,
-    which has no attitude-level path here) are each refused by STATUSTEXT and are no proof of
-    life: OFFBOARD is accepted disarmed (PX4's table) but arming
-    in it is TEMPORARILY_REJECTED, one ACK per command; armed in Hold, OFFBOARD without a stream
-    is TEMPORARILY_REJECTED too. With a stream it is accepted and the vehicle takes off; when
-    the stream stops, Return comes within COM_OF_LOSS_T + 0.5 s of wall time."""
+    acceleration, frame LOCAL_OFFSET_NED, NaN position, yaw alone, and SET_ATTITUDE_TARGET
+    with body rates) are each refused by STATUSTEXT and are no proof of life: OFFBOARD is
+    accepted disarmed (PX4's table) but arming in it is TEMPORARILY_REJECTED, one ACK per
+    command; armed in Hold, OFFBOARD without a stream is TEMPORARILY_REJECTED too. With a
+    stream it is accepted and the vehicle takes off; when the stream stops, Return comes
+    within COM_OF_LOSS_T + 0.5 s of wall time."""
     with running_sitl(speed="1") as sitl, GroundStation(sitl) as gs:
         gs.wait_heartbeat()
         gs.wait_armable(ARMABLE_TIMEOUT_S)
@@ -241,10 +266,10 @@ def test_offboard_refusals_acks_and_the_loss_fallback_at_speed_1() -> None:
         for fields, text in invalid:
             planner.stream_for(0.2, **fields)
             gs.wait_statustext(text)
-        # attitude + thrust (MAVSDK's set_attitude: type_mask 7, rates ignored)
-        gs.mav.set_attitude_target_send(0, gs.target_system, 1, 7, [1.0, 0.0, 0.0, 0.0],
-                                        0.0, 0.0, 0.0, 0.6)  # fmt: skip
-        gs.wait_statustext("SET_ATTITUDE_TARGET refused")
+        # body rates + thrust (MAVSDK's set_attitude_rate: type_mask 128, attitude ignored)
+        gs.mav.set_attitude_target_send(0, gs.target_system, 1, 128, [1.0, 0.0, 0.0, 0.0],
+                                        0.1, 0.0, 0.0, 0.6)  # fmt: skip
+        gs.wait_statustext("body-rate setpoints are not supported")
         ack = gs.set_mode(6, 0)
         assert ack.result == ACCEPTED, ack  # disarmed: always accepted
         extra = gs.poll("COMMAND_ACK", lambda m: m.command == SET_MODE, timeout_s=0.5)

@@ -15,12 +15,15 @@ import pytest
 
 from fcu.guidance.setpoint_follower import SetpointTarget
 from fcu.offboard.setpoints import (
+    AttitudeSetpoint,
     GlobalIntSetpoint,
     LocalNedSetpoint,
     Refusal,
+    decode_attitude,
     decode_global_int,
     decode_local_ned,
 )
+from sim_bridge.common.frames import quat_from_euler_zyx
 from sim_bridge.common.geodesy import GeoPoint, LocalTangentPlane, to_degE7
 
 NAN = math.nan
@@ -233,3 +236,51 @@ def test_global_int_partial_position_is_no_position():
     """Given z ignored (mask 2552 | 4) with velocity ignored too, then there is no position
     (all or nothing) and nothing else: refused as invalid."""
     assert refused(decode_global_int(global_int(6, mask=2552 | 4), LTP)).kind == "nothing set"
+
+
+# ---- SET_ATTITUDE_TARGET ---------------------------------------------------------------------
+
+G_MARS = 3.711
+HOVER = 0.5
+
+
+def attitude(mask: int = 7, roll_deg: float = 0.0, yaw_deg: float = 0.0, thrust: float = 0.5,
+             q=None, yaw_rate: float = 0.0) -> AttitudeSetpoint:  # fmt: skip
+    if q is None:
+        q = quat_from_euler_zyx(math.radians(roll_deg), 0.0, math.radians(yaw_deg))
+    return AttitudeSetpoint(mask, q, (0.0, 0.0, yaw_rate), thrust)
+
+
+def test_a_level_attitude_at_hover_thrust_asks_for_no_acceleration():
+    """Given MAVSDK's set_attitude(0, 0, 0, 0.5) (mask 7: body rates ignored), then no
+    acceleration and the heading north (ENU pi/2): the vehicle holds its velocity."""
+    target = accepted(decode_attitude(attitude(), G_MARS, HOVER))
+    assert target.acc_enu_mps2 == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
+    assert target.yaw_rad == pytest.approx(math.pi / 2, abs=1e-12)
+    assert target.pos_enu_m is None and target.vel_enu_mps is None
+
+
+def test_a_roll_to_the_right_facing_north_accelerates_east_and_thrust_climbs():
+    """Given roll 30 deg (right wing down) facing north at thrust 0.6 (MAVSDK's
+    offboard_attitude example), then the acceleration is 1.2 g_m along the tilted body axis
+    less gravity: east 1.2 g sin 30, up 1.2 g cos 30 - g. (The reference generator clips it.)"""
+    target = accepted(decode_attitude(attitude(roll_deg=30.0, thrust=0.6), G_MARS, HOVER))
+    specific = 0.6 / HOVER * G_MARS
+    expected = (specific * 0.5, 0.0, specific * math.cos(math.radians(30.0)) - G_MARS)
+    assert target.acc_enu_mps2 == pytest.approx(expected, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "kind"),
+    [
+        ({"mask": 128}, "rates"),  # body rates + thrust
+        ({"mask": 7 | 32}, "thrust"),  # a thrust vector
+        ({"mask": 7 | 64}, "thrust"),  # throttle ignored
+        ({"thrust": 1.5}, "thrust"),
+        ({"thrust": math.nan}, "thrust"),
+        ({"q": (0.0, 0.0, 0.0, 0.0)}, "not finite"),  # PX4-doc: a zero quaternion is ignored
+        ({"q": (math.nan, 0.0, 0.0, 1.0)}, "not finite"),
+    ],
+)
+def test_attitude_setpoints_that_cannot_be_flown_are_refused(kwargs, kind):
+    assert refused(decode_attitude(attitude(**kwargs), G_MARS, HOVER)).kind == kind
