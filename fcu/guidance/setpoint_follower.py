@@ -67,8 +67,9 @@ EXTRAPOLATE_MAX_S = 1.0
 """Longest extrapolation (s, simulated) of a setpoint: COM_OF_LOSS_T's default, twenty periods
 of MAVSDK's 20 Hz stream. A planner on a loaded machine misses its period now and then (gaps
 of 0.7 s were seen at --speed 1 on two busy cores): the stream's own derivatives bridge them.
-A stream that stops is caught by the offboard-loss failsafe (wall clock); until then the
-target is held where the extrapolation ended, not carried on forever."""
+A stream that stops is caught by the offboard-loss failsafe (wall clock, so up to 5 s of
+simulated time at --speed 5); until then a position target is held where the extrapolation
+ended and a velocity or acceleration alone is no longer flown: the reference brakes to rest."""
 
 JERK_WINDOW_MAX_S = 0.5
 """Two accelerations further apart than this (s) are not differenced into a jerk."""
@@ -232,10 +233,12 @@ class SetpointFollower:
             j = jerk[i]
             a = acc[i]
             v = vel[i]
-            if stale and pos[i] is not None:
-                # a stale position target is held where its extrapolation ended
-                p = pos[i] + (v or 0.0) * tau + 0.5 * (a or 0.0) * tau * tau
-                p_out[i] = p
+            if stale:
+                # a stale target stops: a position is held where its extrapolation ended, a
+                # velocity or an acceleration alone is no longer flown (the axis brakes and
+                # holds where it comes to rest), whatever the wall clock's failsafe says yet
+                if pos[i] is not None:
+                    p_out[i] = pos[i] + (v or 0.0) * tau + 0.5 * (a or 0.0) * tau * tau
                 v_out[i] = 0.0
                 continue
             if a is not None:

@@ -312,7 +312,7 @@ CIRCLE_RATE_RAD_S = 0.4  # 1.2 m/s, 0.48 m/s^2: within NAV_SPEED and NAV_ACCEL
 RAMP_S = 5.0  # the angular rate ramps in (and out) smoothly: the stream starts at rest
 STREAM_S = 60.0
 STREAM_SPEED = 8  # 60 s of stream in 7.5 s of wall time; the planner still sends at 6 Hz of it
-FOLLOW_RMSE_M = 0.01
+FOLLOW_RMSE_M = 0.02
 LATE_S = 0.05  # 6 ms of wall time at 8x, a third of a telemetry period: a descheduled planner
 LATE_FRACTION = 0.2
 ALT_M = 5.0
@@ -454,7 +454,8 @@ def test_a_smooth_stream_is_tracked_within_twice_the_mission_rmse(tmp_path: Path
     )
     # the reference follows the stream: 1.3 mm worst between setpoints 0.05 s apart and 5 mm
     # 0.25 s apart in the unit tests (10 Hz of simulated time here), plus the jitter of the
-    # telemetry stamps the planner paces itself by (3.2 mm RMS was measured). Setpoints that
+    # telemetry stamps the planner paces itself by (3-10 mm RMS measured, the more the busier
+    # the machine: fewer setpoints per simulated second). Setpoints that
     # arrive more than LATE_S after the moment they are for (the planner shares two busy
     # cores with the simulation) are the planner's error, not the vehicle's: left out, and
     # there must be few of them for the run to say anything

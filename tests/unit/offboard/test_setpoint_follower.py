@@ -34,6 +34,17 @@ def fly(follower: SetpointFollower, duration_s: float, t0_s: float = 0.0):
     return [follower.update(t0_s + k * DT_S) for k in range(1, steps + 1)]
 
 
+def fly_streaming(follower, target, duration_s, t0_s=0.0):
+    """As ``fly``, with ``target`` sent again every 50 ms (MAVSDK's stream)."""
+    refs = []
+    for k in range(1, round(duration_s / DT_S) + 1):
+        t = t0_s + k * DT_S
+        if k % 20 == 0:
+            follower.set_target(t, target)
+        refs.append(follower.update(t))
+    return refs
+
+
 def horizontal(v):
     return math.hypot(v[0], v[1])
 
@@ -88,12 +99,14 @@ def test_the_reference_is_continuous_with_its_start_and_has_consistent_derivativ
 def test_a_velocity_setpoint_is_reached_and_clipped_to_the_speed_limit():
     """Given 1 m/s north, then the reference settles at 1 m/s; given 5 m/s, at NAV_SPEED."""
     follower = SetpointFollower(0.0, START, LIMITS)
-    follower.set_target(0.0, SetpointTarget(vel_enu_mps=(0.0, 1.0, 0.0)))
-    refs = fly(follower, 6.0)
+    slow = SetpointTarget(vel_enu_mps=(0.0, 1.0, 0.0))
+    follower.set_target(0.0, slow)
+    refs = fly_streaming(follower, slow, 6.0)
     assert refs[-1].vel_enu_mps[1] == pytest.approx(1.0, abs=1e-3)
     assert refs[-1].pos_enu_m[2] == pytest.approx(5.0, abs=1e-9)  # z held
-    follower.set_target(6.0, SetpointTarget(vel_enu_mps=(0.0, 5.0, 0.0)))
-    refs = fly(follower, 6.0, t0_s=6.0)
+    fast = SetpointTarget(vel_enu_mps=(0.0, 5.0, 0.0))
+    follower.set_target(6.0, fast)
+    refs = fly_streaming(follower, fast, 6.0, t0_s=6.0)
     assert refs[-1].vel_enu_mps[1] == pytest.approx(LIMITS.speed_mps, abs=1e-3)
 
 
@@ -164,3 +177,19 @@ def test_a_stale_setpoint_is_not_extrapolated_forever():
     refs = fly(follower, 20.0)
     assert refs[-1].pos_enu_m[0] == pytest.approx(1.0 * EXTRAPOLATE_MAX_S, abs=0.05)
     assert horizontal(refs[-1].vel_enu_mps) < 1e-3
+
+
+def test_a_stale_acceleration_or_velocity_alone_is_not_flown_on():
+    """Given 0.3 m/s^2 down (a held attitude's acceleration) or 1 m/s east, alone, that stop
+    coming, then after EXTRAPOLATE_MAX_S the reference brakes to rest: a stream that fell
+    silent does not fly the vehicle into the ground while the wall-clock failsafe waits."""
+    for target in (
+        SetpointTarget(acc_enu_mps2=(0.0, 0.0, -0.3)),
+        SetpointTarget(vel_enu_mps=(1.0, None, None)),
+    ):
+        follower = SetpointFollower(0.0, START, LIMITS)
+        follower.set_target(0.0, target)
+        refs = fly(follower, 10.0)
+        assert math.dist(refs[-1].vel_enu_mps, (0.0, 0.0, 0.0)) < 1e-3, (target, refs[-1])
+        moved = math.dist(refs[-1].pos_enu_m, START.pos_enu_m)
+        assert moved < 1.5, (target, moved)  # 1 s of it and the stop, well short of 5 m
