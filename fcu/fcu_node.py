@@ -46,6 +46,7 @@ from fcu.mission.navigator import (
     StatusText,
 )
 from fcu.mission.protocol import MissionServer
+from fcu.offboard.signal import OffboardSignal
 from fcu.services.base import (
     AUTOPILOT_COMPONENT_ID,
     ON_ARRIVAL_ONLY,
@@ -58,6 +59,7 @@ from fcu.services.commands import CommandService
 from fcu.services.failsafes import FailsafeService
 from fcu.services.heartbeat import HeartbeatService, system_state
 from fcu.services.missions import MissionService
+from fcu.services.offboard import OffboardService
 from fcu.services.parameters import ParameterService, flight_guard
 from fcu.services.signing import SigningService
 from fcu.services.telemetry import TelemetryService
@@ -158,8 +160,16 @@ class FcuNode:
         self.missions = MissionServer()
         self.navigator = Navigator(NavParams(), ltp)
         self.streams = StreamScheduler()
+        self.offboard_signal = OffboardSignal()
         self.commander = Commander(
-            self.navigator, self.missions, self.streams, ltp, self._arm_check
+            self.navigator,
+            self.missions,
+            self.streams,
+            ltp,
+            self._arm_check,
+            offboard_available=lambda: self.offboard_signal.available(
+                time.perf_counter(), self.fcu_params.offboard_loss_s
+            ),
         )
         self.loop = ControlLoop(VehicleParams(), gains, controller_name(fcu_params), self.dt_s)
         self.router = Router()
@@ -210,6 +220,7 @@ class FcuNode:
                 FailsafeService(self, self.heartbeat),
                 CommandService(self),
                 ParameterService(self),
+                OffboardService(self, self.offboard_signal, self.heartbeat),
             ]
         )
         self.signing.install(signing_key)
@@ -297,7 +308,9 @@ class FcuNode:
             nav_ok=self._arm_check().nav_ok,
             sim_link_ok=not self.sim_watch.lost and self.sim_watch.last_seen_s is not None,
             imu_ok=self.sim_watch.last_seen_s is not None,
-            arming_checks_ok=True,
+            # PX4: the pre-arm bit is the current mode's; OFFBOARD arms only with its signal
+            arming_checks_ok=self.navigator.mode is not FlightMode.OFFBOARD
+            or self.commander.offboard_available(),
             stalls=self.counters.stalls,
             system_status=system_state(self.commander.armed, self.sim_watch.lost),
             comm_errors=self.comm_errors(),

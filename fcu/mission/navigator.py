@@ -15,6 +15,10 @@ Behaviour, after PX4's:
   NAV_TKO_ALT, HOLD, LAND and RTL are accepted and leave the vehicle where it is.
 - In the air: HOLD brakes and holds, MISSION resumes at the current item, RTL climbs to
   max(altitude, NAV_RTL_ALT above home), flies home and lands, LAND descends where it is.
+- OFFBOARD: the streamed setpoints (:meth:`Navigator.offboard_setpoint`) through the
+  setpoint follower (fcu.mission.offboard_task); armed on the ground it takes off when a
+  setpoint asks to climb, as PX4 does, and a setpoint brought down to the ground lands it
+  (touchdown as any landing's). Setpoints that came before the switch are not flown.
 - A landing ends at touchdown (landed detector): ``request_disarm`` is set once and the
   reference holds the ground point until the app disarms; the mode stays what it was.
 
@@ -38,6 +42,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fcu.guidance.reference import FlatReference
+from fcu.guidance.setpoint_follower import SetpointTarget
 from fcu.mission.executor import (
     CurrentChanged,
     HomeChanged,
@@ -72,8 +77,9 @@ from fcu.mission.flight_tasks import (
     takeoff_task,
 )
 from fcu.mission.items import MissionItem, MissionResult
-from fcu.mission.landing_detector import LandingDetector
+from fcu.mission.landing_detector import ALT_MARGIN_M, LandingDetector
 from fcu.mission.nav_params import NavParams
+from fcu.mission.offboard_task import OffboardTask, follower_limits
 from sim_bridge.common.fast_init import fast_init
 from sim_bridge.common.geodesy import LocalTangentPlane
 from sim_bridge.common.state import Vec3, VehicleState
@@ -109,6 +115,10 @@ _BREACH_ACTIONS: dict[int, tuple[FlightMode | None, str]] = {
     GF_ACTION_TERMINATE: (FlightMode.LAND, "landing (no flight termination on this vehicle)"),
     GF_ACTION_LAND: (FlightMode.LAND, "landing"),
 }
+
+# An offboard reference this close to the ground (m) lands the vehicle: the control loop idles
+# the rotors there (fcu.control.loop.GROUND_REF_M), and PX4 disarms a landed offboard vehicle.
+OFFBOARD_GROUND_REF_M = 0.02
 
 # Asked again in the air, these modes carry on; HOLD brakes again (it also stops a reposition).
 _KEEP_WHEN_REPEATED = frozenset({FlightMode.MISSION, FlightMode.RTL, FlightMode.LAND})
@@ -151,6 +161,8 @@ class Navigator:
         self.rally_points_enu: tuple[Vec3, ...] = ()
         self.home_enu_m: Vec3 = (0.0, 0.0, ground_alt_enu_m)  # where returns go (DO_SET_HOME)
         self._pos_enu_m: Vec3 | None = None  # the navigation position at the last step
+        self._offboard: OffboardTask | None = None  # the task of the OFFBOARD plan
+        self._offboard_target: tuple[float, SetpointTarget] | None = None  # latest, in OFFBOARD
 
     # -- state --------------------------------------------------------------------------------
 
@@ -262,11 +274,15 @@ class Navigator:
             if armed and mode is FlightMode.TAKEOFF:
                 return self._takeoff(t_s, nav, self.params.takeoff_alt_m, None)
             self._mode = mode  # recorded; on the ground LAND and RTL have nothing to do
+            self._offboard_target = None
             return None
         if mode is self._mode and mode in _KEEP_WHEN_REPEATED:
             return None  # already doing it
         if mode is FlightMode.TAKEOFF:
             return "takeoff refused: already flying"
+        if mode is FlightMode.OFFBOARD:
+            self._start_offboard(t_s, nav)
+            return None
         if mode is FlightMode.HOLD:
             self._start_plan(t_s, nav, mode, [brake_step(self.params)])
         elif mode is FlightMode.MISSION:
@@ -325,6 +341,16 @@ class Navigator:
         self._start_plan(t_s, nav, FlightMode.HOLD, [brake_step(params), fly])
         return None
 
+    def offboard_setpoint(self, t_s: float, target: SetpointTarget) -> None:
+        """A valid offboard setpoint received at ``t_s``: flown in OFFBOARD, else dropped."""
+        if self._mode is not FlightMode.OFFBOARD:
+            return
+        self._offboard_target = (t_s, target)
+        task = self._offboard
+        if task is not None and self._plan is not None and self._plan.task is task:
+            task.follower.limits = follower_limits(self.params)
+            task.push(t_s, target)
+
     def on_disarmed(self) -> None:
         """Disarmed: idle on the ground; the mission keeps its current item."""
         self.fence_monitor.reset()
@@ -349,6 +375,8 @@ class Navigator:
             self._on_armed(t_s, nav)
         self._was_armed = armed
         request_disarm = False
+        if self._on_ground and armed and self._mode is FlightMode.OFFBOARD:
+            self._offboard_takeoff(t_s, nav)
         if self._on_ground:
             reference = self._ground_ref
             landed_state = LANDED_ON_GROUND
@@ -373,7 +401,9 @@ class Navigator:
                 kind = plan.kind
                 arrived = plan.arrived(t_s)
                 climbing = kind is TaskKind.TAKEOFF and not plan.task.arrived(t_s)
-                touchdown = kind is TaskKind.LAND and arrived and landed
+                touchdown = (kind is TaskKind.LAND and arrived and landed) or (
+                    self._mode is FlightMode.OFFBOARD and landed and self._at_ground(reference)
+                )
                 if self._mode is FlightMode.TAKEOFF and arrived:
                     self._mode = FlightMode.HOLD
             self._last_ref = reference
@@ -461,6 +491,37 @@ class Navigator:
         self._mode = FlightMode.TAKEOFF
         self._plan = Plan(t_s, start, [lambda t0, ref: takeoff_task(t0, ref, alt, yaw_rad, params)])
         return None
+
+    def _start_offboard(self, t_s: float, nav: VehicleState) -> None:
+        """OFFBOARD in the air: follow the setpoints from the reference being flown."""
+        params = self.params
+        self._offboard_target = None  # PX4 flies the first setpoint after the switch
+
+        def follow(t0_s: float, ref: FlatReference) -> OffboardTask:
+            self._offboard = OffboardTask(t0_s, ref, params)
+            return self._offboard
+
+        self._start_plan(t_s, nav, FlightMode.OFFBOARD, [follow])
+
+    def _at_ground(self, reference: FlatReference) -> bool:
+        """An offboard reference that has come down to the ground (the control loop's
+        GROUND_REF_M) and is not climbing: a touchdown once the landing detector agrees."""
+        return (
+            reference.pos_enu_m[2] - self.ground_alt_enu_m <= OFFBOARD_GROUND_REF_M
+            and reference.vel_enu_mps[2] <= 0.0
+        )
+
+    def _offboard_takeoff(self, t_s: float, nav: VehicleState) -> None:
+        """Armed on the ground in OFFBOARD: leave it when the setpoint asks to climb."""
+        latest = self._offboard_target
+        if latest is None or not latest[1].wants_climb(nav.pos_enu_m, ALT_MARGIN_M):
+            return
+        start = FlatReference.hold(nav.pos_enu_m, nav.euler_rad[2])
+        self._leave_ground(start)
+        self._start_offboard(t_s, nav)
+        assert self._offboard is not None
+        self._offboard.push(latest[0], latest[1])
+        self._offboard_target = latest
 
     def _start_mission(self, t_s: float, nav: VehicleState, *, on_ground: bool) -> None:
         assert self._executor is not None
