@@ -535,7 +535,10 @@ def test_extreme_commands(flight: Flight) -> None:
 
 def _mission_strategy() -> st.SearchStrategy:
     mission = st.just(mavlink2.MAV_MISSION_TYPE_MISSION)
-    wrong_type = st.sampled_from([1, 2, 3, 7, 200, 254])
+    # not an upload's type: ALL (3, for clearing only) and unknown ones. FENCE (1) and RALLY (2)
+    # are upload types, and an empty one is a valid upload (it clears that plan, as on PX4);
+    # their items' validation is tests/unit/mission/test_fence_geometry.py's
+    wrong_type = st.sampled_from([3, 7, 200, 254])
     count = st.one_of(
         # an upload the attacker never completes: its items come with gaps
         st.tuples(st.just("count"), st.integers(100, 500), mission),
@@ -547,7 +550,7 @@ def _mission_strategy() -> st.SearchStrategy:
         ),
         st.tuples(st.just("count"), st.integers(0, 65535), wrong_type),
     )
-    wrong_type_zero = st.tuples(st.just("count"), st.just(0), st.sampled_from([1, 2, 3, 7, 254]))
+    wrong_type_zero = st.tuples(st.just("count"), st.just(0), st.sampled_from([3, 7, 254]))
     item = st.tuples(
         st.just("item"),
         st.integers(0, 65535),  # seq: a gap, or 0 of an upload of >= 100 items

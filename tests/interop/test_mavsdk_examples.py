@@ -190,6 +190,9 @@ def test_takeoff_and_land_flies_up_and_back_down_on_the_pad(tmp_path: Path) -> N
         takeoff_alt_m = s.call("get_takeoff_altitude", action.get_takeoff_altitude)
         s.wait_health()
         s.call("arm", action.arm)
+        # MAVSDK's armed flag follows the HEARTBEAT (1 Hz): seen armed before the flight, so
+        # that "disarmed" below is the landing's and not the cached state from the pad
+        s.wait("armed", s.telemetry.armed, lambda armed: armed, TELEMETRY_TIMEOUT_S)
         s.call("takeoff", action.takeoff)
         # the example sleeps 10 s of wall time, a long hover at --speed max; wait for the
         # take-off to end instead (its altitude reached), then land

@@ -29,7 +29,7 @@ from fcu.mission.fence.geometry import (
     distance_to_polygon_edges,
     point_in_polygon,
 )
-from fcu.mission.items import ACCEPTED, MissionItem, MissionResult
+from fcu.mission.items import ACCEPTED, POSITIONAL_COMMANDS, MissionItem, MissionResult
 from sim_bridge.common.geodesy import LocalTangentPlane
 from sim_bridge.common.state import Vec3
 
@@ -38,16 +38,7 @@ SAMPLE_SPACING_M = 0.5
 MAX_SAMPLES_PER_LEG = 400  # a leg longer than 200 m is sampled more coarsely
 
 # Items the vehicle flies to (their position is on its path); ROI and home are not flown to.
-_FLOWN_TO = frozenset(
-    {
-        mavlink2.MAV_CMD_NAV_WAYPOINT,
-        mavlink2.MAV_CMD_NAV_LOITER_TIME,
-        mavlink2.MAV_CMD_NAV_LOITER_UNLIM,
-        mavlink2.MAV_CMD_NAV_LOITER_TURNS,
-        mavlink2.MAV_CMD_NAV_LAND,
-        mavlink2.MAV_CMD_NAV_TAKEOFF,
-    }
-)
+_FLOWN_TO = POSITIONAL_COMMANDS - {mavlink2.MAV_CMD_DO_SET_ROI_LOCATION}
 
 
 def violation(

@@ -9,13 +9,12 @@ km away along the sphere, and flown with ``--home 47.397742,8.545594,488``.
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
-from sitl_harness import GroundStation, SitlPorts, running_sitl
+from sitl_harness import GroundStation, running_sitl
+from test_sitl_fly import fly
 from truth_log import TruthTrack, messages
 
 from gcs.mission_files import load_mission_file
@@ -37,10 +36,6 @@ ZURICH_WPL = (
     f"3\t0\t3\t21\t0\t0\t0\t90\t{ZURICH.lat_deg}\t{ZURICH.lon_deg}\t0.0\t1\n"
 )
 HOME_ARG = "--home=47.397742,8.545594,488"
-# take-off, a 10 m leg and the landing take ~27 s of simulated time; at --speed max on a
-# loaded 2-core machine (about 2.5x real time) that is ~12 s, plus ~5 s to start both
-# processes; 4x margin
-FLY_TIMEOUT_S = 90.0
 # NAV_ACC_RAD: the waypoint counts as reached within 0.5 m; the truth's track passes closer
 WAYPOINT_TOL_M = 0.5
 # the estimator's landing error on the default mission is a few centimetres; 0.5 m would be a
@@ -109,27 +104,8 @@ def test_the_zurich_mission_flies_with_px4_sitls_home(zurich_wpl: Path, tmp_path
     flown to touchdown; the log's metadata names the home, HOME_POSITION and
     GLOBAL_POSITION_INT are Zurich's, and the simulator's true track passes the waypoint 10 m
     east of home (the one conversion of both processes) and lands back on the pad."""
-    ports = SitlPorts.free()
-    log_dir = tmp_path / "runs"
-    cmd = [
-        sys.executable,
-        "-m",
-        "sitl.cli",
-        "fly",
-        str(zurich_wpl),
-        HOME_ARG,
-        "--gusts=calm",
-        f"--log-dir={log_dir}",
-        f"--sim-port={ports.sim}",
-        f"--gcs-bind-port={ports.gcs_bind}",
-        f"--api-bind-port={ports.api_bind}",
-        f"--gcs-port={ports.gcs_remote}",
-        f"--api-port={ports.api_remote}",
-    ]
-    try:
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=FLY_TIMEOUT_S)
-    except subprocess.TimeoutExpired as exc:
-        raise AssertionError(f"fly did not end in {FLY_TIMEOUT_S:g} s: {exc.stdout!r}") from None
+    done = fly(tmp_path, "feso", str(zurich_wpl), HOME_ARG, "--gusts=calm")
+    log_dir = done.log_dir
     assert done.returncode == 0, f"exit {done.returncode}\n{done.stdout}\n{done.stderr}"
     assert "3/3 items reached, landed" in done.stdout, done.stdout
     assert "  home      47.397742,8.545594,488.0" in done.stdout, done.stdout
