@@ -25,3 +25,11 @@ def default_fly(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], Fly
         return flown[controller]
 
     return run
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The suite runs on every core (pytest-xdist, ``--dist loadgroup``): the tests that read
+    the session's default flights share one worker, so each flight is flown once."""
+    for item in items:
+        if "default_fly" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("default_fly"))
