@@ -256,7 +256,10 @@ def dask_client(workers: int, scheduler: str | None) -> Iterator[object]:
                 processes=True,
                 host="127.0.0.1",
                 scheduler_port=0,
-                dashboard_address=None,
+                # no dashboard; the scheduler's HTTP server (its health routes) still starts,
+                # and None would put it on the fixed 8787, which two campaigns at once share
+                dashboard_address="127.0.0.1:0",
+                scheduler_kwargs={"dashboard": False},
                 worker_dashboard_address=None,
                 silence_logs=logging.ERROR,
                 timeout=CONNECT_TIMEOUT_S,

@@ -402,3 +402,14 @@ def test_diverged_and_crashed_flights_are_rows_with_their_reason(client, tmp_pat
     broken = dataclasses.replace(draw_run(campaign, 0), mass_scale=-1.0)
     outcome = fly_task(task_spec(campaign, broken, "feso", "inprocess"))
     assert outcome["status"] == "failed" and "mass_scale" in outcome["reason"], outcome
+
+
+def test_the_local_cluster_listens_on_loopback_only_and_on_no_fixed_port(client) -> None:
+    """The network rule (127.0.0.1 only) holds for every socket the cluster opens, and none is
+    the dashboard's fixed 8787: two campaigns at once (parallel test workers, a user's two
+    terminals) must not meet on a port."""
+    info = client.scheduler_info()
+    addresses = [info["address"], *info["workers"].keys()]
+    assert all(a.startswith("tcp://127.0.0.1:") for a in addresses), addresses
+    link = client.dashboard_link
+    assert link.startswith("http://127.0.0.1:") and ":8787/" not in link, link
