@@ -140,6 +140,16 @@ class Drone:
             f"flight mode {mode.name}", self.telemetry.flight_mode, lambda m: m == mode, timeout_s
         )
 
+    def wait_armable(self, timeout_s: float = TELEMETRY_TIMEOUT_S) -> Any:
+        """MAVSDK's health says armable (the FCU's estimator levelled and settled on the pad):
+        a test arms after this, not after whatever test happened to run before it."""
+        return self.wait(
+            "health: local position ok and armable",
+            self.telemetry.health,
+            lambda h: h.is_local_position_ok and h.is_armable,
+            timeout_s,
+        )
+
     def wait_armed(self, armed: bool, timeout_s: float = TELEMETRY_TIMEOUT_S) -> None:
         self.wait(
             "armed" if armed else "disarmed", self.telemetry.armed, lambda a: a == armed, timeout_s
@@ -560,6 +570,7 @@ def test_mission_raw_flies_an_imported_plan_with_hold_and_resume(
     ).mission_items
     assert [i.command for i in items] == [22, 16, 16, 21], [str(i) for i in items]
     drone.call("upload short.plan", drone.mission_raw.upload_mission, items)
+    drone.wait_armable()
     drone.call("arm", drone.action.arm)
     drone.wait_armed(True)
     drone.call("start the mission", drone.mission_raw.start_mission)
@@ -604,6 +615,7 @@ def test_mission_plugin_flies_its_plan(landed: Drone) -> None:
     drone = landed
     items = plan_items(MISSION_LEGS)
     drone.call("Mission upload", drone.mission.upload_mission, MissionPlan(items))
+    drone.wait_armable()
     drone.call("arm", drone.action.arm)
     drone.wait_armed(True)
     drone.call("Mission start", drone.mission.start_mission)
@@ -631,6 +643,7 @@ def test_action_takeoff_hold_goto_and_return_to_launch(landed: Drone) -> None:
     RETURN_TO_LAUNCH and lands there, disarmed."""
     drone = landed
     drone.call("set takeoff altitude", drone.action.set_takeoff_altitude, 3.0)
+    drone.wait_armable()
     drone.call("arm", drone.action.arm)
     drone.wait_armed(True)
     drone.call("takeoff", drone.action.takeoff)
@@ -672,6 +685,7 @@ def test_action_takeoff_and_land(landed: Drone) -> None:
     drone = landed
     drone.call("set takeoff altitude", drone.action.set_takeoff_altitude, 2.0)
     assert drone.call("get takeoff altitude", drone.action.get_takeoff_altitude) == 2.0
+    drone.wait_armable()
     drone.call("arm", drone.action.arm)
     drone.wait_armed(True)
     drone.call("takeoff", drone.action.takeoff)

@@ -161,12 +161,7 @@ def test_a_breach_returns_to_the_nearest_rally_point(drone: Drone, logged: Sitl)
     drone.call("clear the imported mission", drone.mission_raw.clear_mission)
     drone.call("set GF_ACTION 3", drone.param.set_param_int, "GF_ACTION", 3)
     drone.call("set takeoff altitude", drone.action.set_takeoff_altitude, HOVER_M)
-    drone.wait(
-        "health: armable",
-        drone.telemetry.health,
-        lambda h: h.is_local_position_ok and h.is_armable,
-        TELEMETRY_TIMEOUT_S,
-    )
+    drone.wait_armable()
     try:
         drone.action.arm()
     except MavsdkError as exc:

@@ -48,12 +48,7 @@ def test_health_reports_local_position_ok_once_the_estimator_is_ready(drone: Dro
     """Given the vehicle on its pad, MAVSDK's health says is_local_position_ok (and armable)
     once the estimator has levelled and settled, within the telemetry timeout; the FCU's own
     pre-arm check agrees (an arm request is accepted), and the vehicle is disarmed again."""
-    health = drone.wait(
-        "health: local position ok and armable",
-        drone.telemetry.health,
-        lambda h: h.is_local_position_ok and h.is_armable,
-        TELEMETRY_TIMEOUT_S,
-    )
+    health = drone.wait_armable()
     assert health.is_local_position_ok is True, health
     drone.call("arm", drone.action.arm)
     drone.wait_armed(True)
@@ -71,6 +66,7 @@ def test_failure_plugin_vision_off_in_a_hover_lands_where_vision_was_lost(
     failure = Failure(drone.system)
     drone.call("set SYS_FAILURE_EN 1", drone.param.set_param_int, "SYS_FAILURE_EN", 1)
     drone.call("set takeoff altitude", drone.action.set_takeoff_altitude, HOVER_M)
+    drone.wait_armable()
     drone.call("arm", drone.action.arm)
     drone.wait_armed(True)
     drone.call("takeoff", drone.action.takeoff)

@@ -4,6 +4,7 @@ for its ACK (the ``highres_imu`` example stopped there while it was UNSUPPORTED)
 
 from __future__ import annotations
 
+import itertools
 import time
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -13,9 +14,14 @@ from sim_bridge.plant.vehicle import VehicleParams
 
 HIGHRES_IMU = mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU
 WINDOW_S = 2.0  # wall seconds of stream counted
-# the stream runs on the wall clock (telemetry at most 1 ms late, fcu_node); a loaded 2-core
-# machine loses a few slots to descheduling, never gains any (no catch-up bursts)
-RATE_MIN_HZ, RATE_MAX_HZ = 170.0, 201.0
+# The asked interval, read where load cannot move it: consecutive messages carry IMU samples
+# 5 ms apart on the FCU's clock (two 400 Hz samples), so the median gap of their stamps is
+# 5000 us however the machine schedules the processes (one sample of slack).
+INTERVAL_US, INTERVAL_TOL_US = 5000, 2500
+# On the wall clock the stream never bursts (no catch-up after a late slot: at most the asked
+# 200 Hz); a descheduled FCU loses slots, 10-20 % of them on a 2-core machine running the
+# suite on both cores and another SITL (160 Hz seen), so the count only shows it streams.
+RATE_MIN_HZ, RATE_MAX_HZ = 100.0, 201.0
 # on the pad the accelerometer reads the reaction to Mars gravity, -g_m along FRD z; the
 # simulated BMI-160's noise and bias are a few hundredths of a m/s^2
 PAD_ACCEL_TOL_MPS2 = 0.2
@@ -58,6 +64,9 @@ def test_set_message_interval_streams_highres_imu_at_the_asked_rate() -> None:
         stamps = [m.time_usec for m in samples]
         # 2 s of simulated time at --speed 1; the stamps are the 400 Hz sample grid
         assert stamps == sorted(stamps) and stamps[-1] - stamps[0] > 1_500_000, stamps[::100]
+        gaps = sorted(b - a for a, b in itertools.pairwise(stamps))
+        median_gap = gaps[len(gaps) // 2]
+        assert abs(median_gap - INTERVAL_US) <= INTERVAL_TOL_US, f"median gap {median_gap} us"
         ack = gs.command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, HIGHRES_IMU, -1)
         assert ack.result == mavlink2.MAV_RESULT_ACCEPTED, ack
         count(gs, "HIGHRES_IMU", 0.1)  # what was on the way
