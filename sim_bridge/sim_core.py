@@ -60,17 +60,28 @@ CRASH_RATE_RAD_S = 30.0
 
 
 def crash_reason(state: VehicleState) -> str | None:
-    """Why ``state`` is a crashed vehicle, or None."""
+    """Why ``state`` is a crashed vehicle, or None. It runs every simulator step: the flying
+    case is three comparisons (a sum is finite only if every term is; NaN fails them all)."""
+    roll, pitch, _ = state.euler_rad
+    rate = max(map(abs, state.euler_rate_rad_s))
+    upright = math.cos(roll) * math.cos(pitch)
+    if (
+        upright >= 0.0
+        and rate <= CRASH_RATE_RAD_S
+        and math.isfinite(
+            sum(state.pos_enu_m)
+            + sum(state.vel_enu_mps)
+            + sum(state.euler_rad)
+            + sum(state.euler_rate_rad_s)
+        )
+    ):
+        return None
     values = (*state.pos_enu_m, *state.vel_enu_mps, *state.euler_rad, *state.euler_rate_rad_s)
     if not all(map(math.isfinite, values)):
         return "its state is not finite"
-    roll, pitch, _ = state.euler_rad
-    if math.cos(roll) * math.cos(pitch) < 0.0:
+    if upright < 0.0:
         return f"rolled over (roll {math.degrees(roll):.0f}, pitch {math.degrees(pitch):.0f} deg)"
-    rate = max(map(abs, state.euler_rate_rad_s))
-    if rate > CRASH_RATE_RAD_S:
-        return f"tumbling at {rate:.0f} rad/s"
-    return None
+    return f"tumbling at {rate:.0f} rad/s"
 
 
 def in_flight_refusal(name: str) -> str:
