@@ -13,6 +13,20 @@ body up axis b = R e3. A world-frame attitude error dtheta moves b by dtheta x b
 dc = dtheta_x b_y - dtheta_y b_x and dh/ddtheta = -(z - ground) / c^2 (b_y, -b_x, 0).
 Noise std EKF2_RNG_NOISE + EKF2_RNG_SFE x range.
 
+While the odometry does not aid the horizontal states (below its 1 m floor, or lost), the
+range corrects the vertical channel only (``RANGE_CORRECTS``: vertical velocity and position,
+the body-z accelerometer bias and the odometry's height offset), in an update that keeps the
+covariance consistent with that gain (``ErrorStateFilter.fuse``); the attitude rows stay in
+H, so the tilt's uncertainty is in the innovation's variance. With the full gain there, the
+2.5 cm range drove the unobserved horizontal states: the tilt is 3 deg uncertain after the
+pad (EKF2_ABIAS_INIT 0.2 m/s^2 over Mars gravity cannot be told from tilt at rest), and that
+uncertainty times the horizontal velocity's, over the range's small variance, made gains of
+1-10 m/s per metre of range innovation into the horizontal velocity. The estimate of a
+vehicle held still at 0.6 m ran off by metres within 10 s, and flown on, the vehicle rolled
+over 3-5 s into such a hover. Aided, the full gain is kept: there the slant range's tilt
+information helps tell the tilt from the accelerometer bias (kept from the aided flight as
+well, a campaign run with a 0.33 m/s^2 bias reached 0.7 m of error instead of 0.35 m).
+
 Vision position and velocity, after the fix is turned from the odometry frame into ENU by its
 known heading (VisionFrame): the odometry drifts, so it measures the truth through its frame's
 offset, the position offset b and the heading offset dpsi (turning about home, the ENU
@@ -35,11 +49,14 @@ import math
 
 import numpy as np
 
-from fcu.estimation.error_state import ATT, EVH, EVP, N_ERR, POS, VEL, ErrorStateFilter
+from fcu.estimation.error_state import ATT, BA, EVH, EVP, N_ERR, POS, VEL, ErrorStateFilter
 from sim_bridge.common.frames import quat_rotate, wrap_pi
 from sim_bridge.common.state import Vec3
 
 MIN_COS_TILT = 0.5  # beyond 60 deg of tilt the slant range is not fused: its geometry is poor
+
+RANGE_CORRECTS = np.zeros(N_ERR)
+RANGE_CORRECTS[[VEL + 2, POS + 2, BA + 2, EVP + 2]] = 1.0
 
 Model = tuple[np.ndarray, list[float], list[float]]
 

@@ -30,7 +30,9 @@ them together: each axis's test ratio y^2 / (gate^2 S) with S = H P H^T + R; if 
 the whole measurement is rejected (as EKF2's aid sources are). Accepted rows are fused in one
 update with S inverted in closed form (at most 3 rows: the same result as EKF2's scalar
 updates one after another, the rows' noises being independent; Joseph form is not needed
-with the symmetrising step), and the error is injected into the nominal state. The
+with the symmetrising step), and the error is injected into the nominal state. An update
+may be restricted to some of the error states (``fuse``'s ``corrects``): the rangefinder's
+corrects the vertical channel only (:mod:`fcu.estimation.estimator` says why). The
 covariance reset of the attitude injection (a Jacobian of I - [dtheta/2]x) is taken as I:
 dtheta stays below the tilt gate's reach of a few milliradians per fusion.
 """
@@ -256,9 +258,20 @@ class ErrorStateFilter:
         ratios = [y * y / (g2 * s) if s > 0.0 else math.inf for y, s in zip(innovations, s_list)]
         return s_list, ratios
 
-    def fuse(self, rows: np.ndarray, innovations: list[float], variances: list[float]) -> None:
+    def fuse(
+        self,
+        rows: np.ndarray,
+        innovations: list[float],
+        variances: list[float],
+        corrects: np.ndarray | None = None,
+    ) -> None:
         """One update with the rows together, K = P H^T S^-1 (the same as scalar updates one
-        after another, as the noise of the rows is independent), then one injection."""
+        after another, as the noise of the rows is independent), then one injection.
+
+        ``corrects`` (N_ERR values, 1 or 0) restricts the update to the error states marked 1:
+        the others' rows of K are zero (a Schmidt, or consider, update) and the covariance is
+        updated for that gain, P - K (P H^T)^T - (P H^T) K^T + K S K^T (the Joseph form written
+        for any gain: P stays the covariance of the error the filter is left with)."""
         gated = self._gated
         self._gated = None
         if gated is not None and gated[0] is rows:
@@ -272,7 +285,12 @@ class ErrorStateFilter:
         if s_inv is None:
             return
         K = pht @ s_inv
-        P = self.P - K @ pht.T
+        if corrects is None:
+            P = self.P - K @ pht.T
+        else:
+            K = K * corrects[:, None]
+            kpht = K @ pht.T
+            P = self.P - kpht - kpht.T + K @ S @ K.T
         self.P = 0.5 * (P + P.T)
         self._inject((K @ np.asarray(innovations)).tolist())
 

@@ -28,7 +28,10 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
+import numpy as np
+
 from fcu.estimation.aiding import (
+    RANGE_CORRECTS,
     range_model,
     vector_model,
     vision_pos_model,
@@ -131,6 +134,8 @@ class Estimator:
         self._next_static_yaw_usec = 0
         self._pad_force_mps2 = self.gravity_mps2
         self._ev_ctrl = int(params.vision_control)
+        self.resets = 0  # filter restarts after a numerical fault (``_reset``)
+        self.reset_reason = ""
 
     @property
     def aligned(self) -> bool:
@@ -138,7 +143,11 @@ class Estimator:
 
     @property
     def reason(self) -> str:
-        return "" if self.aligned else self._alignment.reason
+        if self.aligned:
+            return ""
+        if self.resets:
+            return f"reset after a {self.reset_reason}: {self._alignment.reason}"
+        return self._alignment.reason
 
     # ---- inputs ----
 
@@ -199,21 +208,48 @@ class Estimator:
         assert ekf is not None and out is not None
         if not buf or buf[0][0] > horizon:
             return
-        while buf and buf[0][0] <= horizon:
-            tk, dak, dvk, dtk = buf.popleft()
-            ekf.predict(dak, dvk, dtk, tk)
-            if self._on_pad and dtk > 0.0:
-                # lifting off: the specific force leaves its value on the pad (the alignment's
-                # stillness test, on the 10 ms mean), so zero velocity is no longer true
-                f = math.sqrt(dvk[0] ** 2 + dvk[1] ** 2 + dvk[2] ** 2) / dtk
-                if abs(f - self._pad_force_mps2) > p.align_accel_tol_mps2:
-                    self._on_pad = False
-            self._fuse_due(tk)
-            out.gyro_bias, out.accel_bias = ekf.gyro_bias_flu_rad_s, ekf.accel_bias_flu_mps2
-            out.correct(
-                tk, ekf.q_enu_flu, ekf.vel_enu_mps, ekf.pos_enu_m, dtk, p.tau_vel_s, p.tau_pos_s
-            )
+        try:
+            while buf and buf[0][0] <= horizon:
+                tk, dak, dvk, dtk = buf.popleft()
+                ekf.predict(dak, dvk, dtk, tk)
+                if self._on_pad and dtk > 0.0:
+                    # lifting off: the specific force leaves its value on the pad (the
+                    # alignment's stillness test, on the 10 ms mean), so zero velocity is no
+                    # longer true
+                    f = math.sqrt(dvk[0] ** 2 + dvk[1] ** 2 + dvk[2] ** 2) / dtk
+                    if abs(f - self._pad_force_mps2) > p.align_accel_tol_mps2:
+                        self._on_pad = False
+                self._fuse_due(tk)
+                out.gyro_bias, out.accel_bias = ekf.gyro_bias_flu_rad_s, ekf.accel_bias_flu_mps2
+                out.correct(
+                    tk, ekf.q_enu_flu, ekf.vel_enu_mps, ekf.pos_enu_m, dtk, p.tau_vel_s, p.tau_pos_s
+                )
+            state = (*ekf.q_enu_flu, *ekf.vel_enu_mps, *ekf.pos_enu_m, *out.q_enu_flu)
+            lost = not _finite(*state, *out.vel_enu_mps, *out.pos_enu_m, float(ekf.P.trace()))
+        except (ValueError, ZeroDivisionError, OverflowError):  # a quaternion of 0 or NaN
+            lost = True
+        if lost:
+            self._reset("numerical fault")
+            return
         self._pos_std, self._vel_std = ekf.std(POS), ekf.std(VEL)
+
+    def _reset(self, why: str) -> None:
+        """The filter's state is lost (non-finite, e.g. fed a wreck's tumble): start again
+        from levelling, as at switch-on (EKF2 resets on a numerical error too). Counted in
+        ``resets``, with ``why`` as the reason until it has levelled again."""
+        self.resets += 1
+        self.reset_reason = why
+        self.ekf = None
+        self.output = None
+        self._alignment = Alignment(
+            self.gravity_mps2, self.params.align_time_s, self.params.align_accel_tol_mps2
+        )
+        self._delta_buffer.clear()
+        self._acc_da, self._acc_dv, self._acc_dt_s = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 0.0
+        for queue in self._waiting.values():
+            queue.clear()
+        self._on_pad = True
+        self._static_yaw_rad = None
 
     def restart_clock(self) -> None:
         """The next IMU sample only restarts the clock (after a pause the caller chose, e.g.
@@ -375,6 +411,7 @@ class Estimator:
         gate_sd: float,
         counts: SensorCounts | None,
         axes: tuple[int, ...] = (0, 1, 2),
+        corrects: np.ndarray | None = None,
     ) -> bool:
         ekf = self.ekf
         assert ekf is not None
@@ -388,7 +425,7 @@ class Estimator:
             if counts is not None:
                 counts.rejected_gate += 1
             return False
-        ekf.fuse(rows, innov, var)
+        ekf.fuse(rows, innov, var, corrects)
         return True
 
     def _fuse_pad(self, t: int) -> None:
@@ -444,9 +481,19 @@ class Estimator:
         if model is None:
             c.rejected_invalid += 1
             return
-        if self._apply(t, "range", model, p.range_gate_sd, c, (0,)):
+        corrects = None if self._horizontally_aided(t) else RANGE_CORRECTS
+        if self._apply(t, "range", model, p.range_gate_sd, c, (0,), corrects):
             c.fused += 1
             self.health.range_fused_usec = t
+
+    def _horizontally_aided(self, t: int) -> bool:
+        """The odometry's position or velocity fused within EKF2_EV_TOUT of ``t``."""
+        h = self.health
+        timeout = h.vision_timeout_usec
+        return any(
+            fused is not None and t - fused <= timeout
+            for fused in (h.pos_fused_usec, h.vel_fused_usec)
+        )
 
     def _fuse_vision(self, t: int, arrival: int, sample: VisionInput, lag_s: float) -> None:
         p, c, ekf, health = self.params, self.counts.vision, self.ekf, self.health

@@ -83,7 +83,8 @@ class OutputPredictor:
         nx = qx + qw * hx + qy * hz - qz * hy
         ny = qy + qw * hy + qz * hx - qx * hz
         nz = qz + qw * hz + qx * hy - qy * hx
-        k = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+        n2 = nw * nw + nx * nx + ny * ny + nz * nz
+        k = 1.0 / math.sqrt(n2) if n2 > 0.0 else math.nan  # 0: lost (the filter resets)
         q = (nw * k, nx * k, ny * k, nz * k)
         self.q_enu_flu = q
         self.vel_enu_mps = (v1x, v1y, v1z)
@@ -154,7 +155,8 @@ class OutputPredictor:
         nx = qx + hx * qw + hy * qz - hz * qy
         ny = qy + hy * qw + hz * qx - hx * qz
         nz = qz + hz * qw + hx * qy - hy * qx
-        n = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+        n2 = nw * nw + nx * nx + ny * ny + nz * nz
+        n = 1.0 / math.sqrt(n2) if n2 > 0.0 else math.nan
         self.q_enu_flu = (nw * n, nx * n, ny * n, nz * n)
         k_vel, k_pos = min(1.0, dt_s / tau_vel_s), min(1.0, dt_s / tau_pos_s)
         dv = (k_vel * vel_err[0], k_vel * vel_err[1], k_vel * vel_err[2])

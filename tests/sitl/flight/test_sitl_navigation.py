@@ -72,21 +72,23 @@ def stop_distance_m(speed_mps: float) -> float:
 
 def write_plan(
     path: Path,
-    items: Sequence[tuple[int, float, float, float, float]],
+    items: Sequence[tuple[float, ...]],
     *,
     yaw_deg: float | None = None,
 ) -> Path:
-    """A QGroundControl .plan of (command, east m, north m, up m, param2) around the default
-    home, frame GLOBAL_RELATIVE_ALT (3); DO_CHANGE_SPEED's param2 is the speed. ``yaw_deg``
-    is every navigation item's param4 (compass degrees; None: keep the heading)."""
+    """A QGroundControl .plan of (command, east m, north m, up m, param2[, param1]) around the
+    default home, frame GLOBAL_RELATIVE_ALT (3); DO_CHANGE_SPEED's param2 is the speed, a
+    waypoint's param1 its hold time (s). ``yaw_deg`` is every navigation item's param4 (compass
+    degrees; None: keep the heading)."""
     out = []
-    for i, (command, east, north, up, param2) in enumerate(items):
+    for i, (command, east, north, up, param2, *rest) in enumerate(items):
         geo = LTP.to_geo((east, north, 0.0))
         if command == CHANGE_SPEED:
             params = [1.0, param2, -1.0, 0.0, 0.0, 0.0, 0.0]
             frame = 2
         else:
-            params = [0.0, 0.0, 0.0, yaw_deg, geo.lat_deg, geo.lon_deg, up]
+            param1 = rest[0] if rest else 0.0
+            params = [param1, 0.0, 0.0, yaw_deg, geo.lat_deg, geo.lon_deg, up]
             frame = 3
         out.append(
             {
@@ -118,7 +120,7 @@ def write_plan(
 
 def fly_scenario(
     tmp: Path,
-    items: Sequence[tuple[int, float, float, float, float]],
+    items: Sequence[tuple[float, ...]],
     *extra: str,
     yaw_deg: float | None = None,
 ) -> tuple[FlyRun, TruthTrack, list[tuple[float, str]]]:
@@ -256,6 +258,44 @@ def test_a_turn_to_north_in_the_take_off_climb_is_flown_level(tmp_path: Path) ->
     heading_err = abs(math.degrees(at_waypoint[0].euler_rad[2]) - 90.0)
     assert heading_err < TURN_HEADING_TOL_DEG, f"heading off north by {heading_err:.1f} deg"
     assert_soft_touchdown(truth, lift_off + 1.0, "turned take-off")
+
+
+# A hover below the odometry's 1 m floor (take-off to 0.6 m, a 20 s hold, land): nothing aids
+# the horizontal states there. Before the rangefinder was kept to the vertical channel
+# (fcu.estimation.aiding.RANGE_CORRECTS) the vehicle rolled over 3-5 s into the hold (5 of 6
+# flights); MAVSDK's goto example met it in the take-off climb.
+LOW_HOVER_ALT_M = 0.6
+LOW_HOVER_S = 20.0
+# A level hover in calm air (measured 0.7-1.1 deg, in process and here): 5 deg is far from the
+# tilt of a vehicle that starts to oscillate, let alone the 90 deg it reached.
+LOW_HOVER_TILT_MAX_DEG = 5.0
+# Dead reckoning for 20 s on the velocity error of the climb (measured drift 0.4-0.5 m here,
+# 0.2-1.0 m over 12 seeds in process): 0.1 m/s held is 2 m.
+LOW_HOVER_DRIFT_MAX_M = 2.0
+
+
+def test_a_hover_below_the_odometry_floor_holds_level_and_lands(tmp_path: Path) -> None:
+    items = [
+        (TAKEOFF, 0.0, 0.0, LOW_HOVER_ALT_M, 0.0),
+        (WAYPOINT, 0.0, 0.0, LOW_HOVER_ALT_M, 0.0, LOW_HOVER_S),
+        (LAND, 0.0, 0.0, 0.0, 0.0),
+    ]
+    run, truth, texts = fly_scenario(tmp_path, items)
+    assert run.returncode == 0, f"exit {run.returncode}:\n{run.stdout}\n{run.stderr}"
+    assert run.report.get("landed"), run.report
+    lift_off = truth.lift_off_s()
+    touchdown = truth.touchdown(lift_off + 1.0)
+    # the hold, from the climb's end to the start of the descent (touchdown less the 1.2 s a
+    # 0.6 m descent at NAV_LAND_SPD takes, and a margin)
+    hold_end = touchdown.sample.t_s - 2.0
+    assert hold_end - lift_off > LOW_HOVER_S, f"hovered {hold_end - lift_off:.1f} s"
+    tilt_deg, when_s = truth.max_tilt_deg(lift_off, hold_end)
+    assert tilt_deg < LOW_HOVER_TILT_MAX_DEG, f"true tilt {tilt_deg:.1f} deg at {when_s:.2f} s"
+    drift = math.hypot(*touchdown.sample.pos_enu_m[:2])
+    assert drift < LOW_HOVER_DRIFT_MAX_M, f"landed {drift:.2f} m from the take-off point"
+    assert_soft_touchdown(truth, lift_off + 1.0, "low hover")
+    assert not [x for _, x in texts if "failsafe" in x or "failure" in x], texts
+    print(f"low hover: max tilt {tilt_deg:.1f} deg, drift {drift:.2f} m")
 
 
 def sim_time_s(gcs: GroundStation) -> float:

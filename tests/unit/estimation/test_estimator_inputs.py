@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import pytest
+
 from fcu.estimation.ekf_params import EkfParams
 from fcu.estimation.estimator import Estimator
 
@@ -106,3 +108,28 @@ def test_a_fix_is_fused_when_the_horizon_reaches_its_capture_time():
     assert est.counts.vision.fused == 1
     assert (k - 1) * DT_USEC - 200_000 >= t_capture
     assert (k - 1) * DT_USEC - 200_000 - 10_000 < t_capture
+
+
+@pytest.mark.filterwarnings(
+    "ignore:overflow encountered:RuntimeWarning"
+)  # the overflow is the case
+def test_a_state_driven_to_overflow_restarts_the_filter_from_levelling():
+    """Finite samples so large that the filter overflows (a wreck's tumble, a broken part):
+    the estimator never raises, drops its state (no estimate to fly on), counts the reset,
+    says why, and levels again from still samples, as at switch-on."""
+    est = aligned_estimator()
+    est.leave_pad()
+    k = 600
+    for _ in range(400):  # bounded: 1 s of samples
+        k += 1
+        est.push_imu(Imu(k * DT_USEC, (1e300, -1e300, -G), (0.0, 0.0, 0.0)))
+        if est.resets:
+            break
+    assert est.resets == 1 and est.estimate() is None
+    assert est.reason.startswith("reset after a numerical fault: "), est.reason
+    for _ in range(600):  # 1.5 s > EKF2_ALIGN_T
+        k += 1
+        est.push_imu(still(k))
+    assert est.aligned and est.reason == ""
+    state = est.estimate().state
+    assert all(math.isfinite(v) for v in (*state.pos_enu_m, *state.vel_enu_mps, *state.euler_rad))
