@@ -59,6 +59,14 @@ _GROW = 1.05  # duration growth per step while a limit is violated
 _GROW_STEPS = 80  # 1.05^80 ≈ 50 times the first estimate, then give up (the caller slows down)
 _REFINE_STEPS = 8  # bisection steps between the last failing and first passing duration
 _T_MIN_S = 1e-3  # numerical floor on a segment's duration
+
+
+def cruise_speed(vmax: float) -> float:
+    """The speed a constant-velocity segment may hold under the limit ``vmax``: the margin
+    every segment is planned to, so such a segment passes the limit check exactly."""
+    return vmax * (1.0 - _MARGIN)
+
+
 # Snap of a short move: the flat controller feeds the reference snap forward to the cyclic
 # (snap ~ g_m x angular acceleration), so a few-millimetre hop planned from the speed and
 # acceleration limits alone (T grows as sqrt(L)) would ask for 10^6 m/s^4. 10 m/s^4 is

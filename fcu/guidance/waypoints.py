@@ -13,6 +13,16 @@ at that segment's ends shrink and the plan is redone; rest-to-rest always works.
 
 Yaw moves rest-to-rest by the smoothstep over each motion segment, the short way round; the
 reference yaw is continuous (unwrapped), not folded into (−π, π].
+
+With ``cruise``, a long rest-to-rest leg cruises: a single degree-9 segment averages 1/2.46 of
+its peak speed (SMOOTHSTEP_D1_PEAK), so 190 m at a 2 m/s limit took 237 s and crawled its
+first metres (1 mm in the first 8 s). Such a leg gets two pass-through waypoints on its line,
+``cruise_ramp_m`` = 2 v^2 / a from either end, crossed at the limit speed: a ramp up, a
+constant-speed segment that carries the leg's heading change, a ramp down; 237 s become 103 s.
+It is used when the ramps leave at least a third of the leg to cruise, the heading change
+fits the cruise segment at the yaw-rate limit and the ramp is feasible (below ~1 m/s the snap
+floor of short moves, SNAP_MAX_MPS4, outlasts it); other legs are flown as one segment, as
+without ``cruise``.
 """
 
 from __future__ import annotations
@@ -22,10 +32,12 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from fcu.guidance.base import TrajectoryError, smoothstep_c4
+from fcu.guidance.base import SMOOTHSTEP_D1_PEAK, TrajectoryError, smoothstep_c4
 from fcu.guidance.hermite import (
+    add,
     b_basis,
     bisector_speed,
+    cruise_speed,
     norm,
     scale,
     segment_duration,
@@ -106,6 +118,53 @@ def _check_inputs(
             raise TrajectoryError(f"{where}.hold_s: a pass-through waypoint cannot hold")
 
 
+def cruise_ramp_m(speed_mps: float, accel_mps2: float) -> float:
+    """Length (m) of a cruise leg's ramp from rest to ``speed_mps``: 2 v^2 / a, over which a
+    C4 blend peaks at about 0.6 of the acceleration limit (so the ramp never needs longer)."""
+    return 2.0 * speed_mps * speed_mps / accel_mps2
+
+
+def _with_cruise(
+    wps: tuple[Waypoint, ...], yaws: list[float], vmax: float, amax: float, ymax: float
+) -> tuple[tuple[Waypoint, ...], list[float], dict[int, tuple[Vec3, float]]]:
+    """The waypoints with the two ramp ends inserted into every long rest-to-rest leg, their
+    headings, and the forced crossing (unit direction, speed) of each inserted one by index."""
+    ramp = cruise_ramp_m(vmax, amax)
+    speed = cruise_speed(vmax)
+    # a short ramp (a slow cruise) can fall under the snap floor of a short move, which the
+    # ramp's end speed cannot wait out: then no leg cruises
+    if (
+        segment_duration(
+            (ramp, 0.0, 0.0), (0.0, 0.0, 0.0), (speed, 0.0, 0.0), 0.0, vmax, amax, ymax
+        )
+        is None
+    ):
+        return wps, yaws, {}
+    out: list[Waypoint] = [wps[0]]
+    out_yaws = [yaws[0]]
+    forced: dict[int, tuple[Vec3, float]] = {}
+    for i in range(1, len(wps)):
+        a, b = wps[i - 1], wps[i]
+        leg = sub(b.pos_enu_m, a.pos_enu_m)
+        length = norm(leg)
+        dyaw = yaws[i] - yaws[i - 1]
+        cruise_s = (length - 2.0 * ramp) / speed
+        if (
+            not a.pass_through
+            and not b.pass_through
+            and length >= 3.0 * ramp
+            and abs(dyaw) * SMOOTHSTEP_D1_PEAK <= ymax * (1.0 - 1e-3) * cruise_s
+        ):
+            unit = scale(leg, 1.0 / length)
+            for distance, yaw in ((ramp, yaws[i - 1]), (length - ramp, yaws[i])):
+                forced[len(out)] = (unit, speed)
+                out.append(Waypoint(add(a.pos_enu_m, scale(unit, distance)), yaw, 0.0, True))
+                out_yaws.append(yaw)
+        out.append(b)
+        out_yaws.append(yaws[i])
+    return tuple(out), out_yaws, forced
+
+
 def _unwrapped_yaws(waypoints: Sequence[Waypoint]) -> list[float]:
     """Heading at each waypoint (rad), each reached from the previous one the short way."""
     yaws = [waypoints[0].yaw_rad or 0.0]
@@ -144,6 +203,8 @@ class WaypointTrajectory:
         speed_max_mps: float = 2.0,
         accel_max_mps2: float = 1.0,
         yaw_rate_max_rad_s: float = 0.5,
+        *,
+        cruise: bool = False,
     ) -> None:
         _check_inputs(waypoints, speed_max_mps, accel_max_mps2, yaw_rate_max_rad_s)
         # Own float tuples, so that the references handed out never alias a caller's list.
@@ -169,16 +230,21 @@ class WaypointTrajectory:
                     f"waypoints[{i}].pos_enu_m: same position as waypoints[{i - 1}] with no "
                     "hold or yaw change in between"
                 )
+        forced: dict[int, tuple[Vec3, float]] = {}
+        if cruise:
+            wps, yaws, forced = _with_cruise(
+                wps, yaws, speed_max_mps, accel_max_mps2, yaw_rate_max_rad_s
+            )
         self._waypoints = wps
         self._limits = (speed_max_mps, accel_max_mps2, yaw_rate_max_rad_s)
-        durations, self._speeds, velocities = self._plan_durations(yaws)
+        durations, self._speeds, velocities = self._plan_durations(yaws, forced)
         self._build(yaws, durations, velocities)
         self._hint = 0
 
     # -- planning ----------------------------------------------------------------------------
 
     def _plan_durations(
-        self, yaws: list[float]
+        self, yaws: list[float], forced: dict[int, tuple[Vec3, float]]
     ) -> tuple[list[float], tuple[float, ...], list[Vec3]]:
         wps = self._waypoints
         vmax, amax, ymax = self._limits
@@ -186,7 +252,9 @@ class WaypointTrajectory:
         dirs: list[Vec3] = [(0.0, 0.0, 0.0)] * n
         speeds = [0.0] * n
         for i in range(1, n - 1):
-            if wps[i].pass_through:
+            if i in forced:
+                dirs[i], speeds[i] = forced[i]
+            elif wps[i].pass_through:
                 dirs[i], speeds[i] = bisector_speed(
                     wps[i - 1].pos_enu_m, wps[i].pos_enu_m, wps[i + 1].pos_enu_m, vmax, amax
                 )
@@ -257,6 +325,7 @@ class WaypointTrajectory:
 
     @property
     def waypoints(self) -> tuple[Waypoint, ...]:
+        """The waypoints flown: those given, with ``cruise``'s ramp ends among them."""
         return self._waypoints
 
     @property

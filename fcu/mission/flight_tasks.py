@@ -166,6 +166,7 @@ def _move(
         speed_max_mps=speed_mps,
         accel_max_mps2=params.accel_mps2,
         yaw_rate_max_rad_s=params.yaw_rate_rad_s,
+        cruise=True,
     )
     return TrajectoryTask(kind, trajectory, t0_s)
 

@@ -214,6 +214,65 @@ def test_takeoff_and_land_flies_up_and_back_down_on_the_pad(tmp_path: Path) -> N
     assert drift_m < 0.5, f"touched down {drift_m:.2f} m from the pad"  # NAV_ACC_RAD
 
 
+# goto's target (its goto_location), 20 m above home: on the Mars sphere 102 m west and 8 m
+# south of PX4 SITL's home (191 m on Earth's), yaw 0, north
+GOTO_LAT_DEG, GOTO_LON_DEG, GOTO_UP_M = 47.397606, 8.543060, 20.0
+# the example sends it 1 s of wall time after the take-off: in PX4 SITL mid-climb; here
+# (--speed max) it is sent once the climb has begun, below the odometry's 1 m floor, where
+# the reposition brakes the climb and starts from a hover the estimator does not see aided
+GOTO_SENT_ABOVE_M = 0.3
+# the move is ~65 s of simulated time (102 m at NAV_SPEED 2 m/s with its ramps), the climb and
+# the brake before it a few more; at --speed max that is well under 120 s of wall time
+GOTO_TIMEOUT_S = 120.0
+GOTO_ARRIVED_M = 1.0  # NAV_ACC_RAD is 0.5 m; the odometry's drift over 70 s is 0.1-0.2 m
+# the reference asks NAV_ACCEL, 15 deg of tilt; drag and transients add a few (measured 6 deg)
+GOTO_TILT_MAX_DEG = 20.0
+
+
+def test_goto_flies_to_the_target_from_a_reposition_sent_in_the_climb(tmp_path: Path) -> None:
+    """goto: wait connected, global position ok, read home's altitude, arm, takeoff, then
+    goto_location(47.397606, 8.543060, home + 20 m, yaw 0) during the climb. The truth: the
+    vehicle flies there and holds, level within its references' tilt (the reposition used to
+    stop the climb at 0.57 m and the estimator's unaided hover there rolled it over)."""
+    target = ZURICH_LTP.to_enu(GeoPoint(GOTO_LAT_DEG, GOTO_LON_DEG, ZURICH.alt_m + GOTO_UP_M))
+    with example_session(tmp_path) as s:
+        action = Action(s.system)
+        s.wait_health()
+        home_alt_m = s.call("home", s.telemetry.home).absolute_altitude_m
+        s.call("arm", action.arm)
+        s.wait("armed", s.telemetry.armed, lambda armed: armed, TELEMETRY_TIMEOUT_S)
+        s.call("takeoff", action.takeoff)
+        s.wait(
+            "the climb",
+            lambda: s.telemetry.position().relative_altitude_m,
+            lambda alt: alt > GOTO_SENT_ABOVE_M,
+            FLIGHT_TIMEOUT_S,
+        )
+        s.call(
+            "goto_location",
+            action.goto_location,
+            GOTO_LAT_DEG,
+            GOTO_LON_DEG,
+            home_alt_m + GOTO_UP_M,
+            0.0,
+        )
+
+        def miss_m() -> float:
+            p = s.telemetry.position()
+            here = ZURICH_LTP.to_enu(
+                GeoPoint(p.latitude_deg, p.longitude_deg, p.absolute_altitude_m)
+            )
+            return math.dist(here, target)
+
+        s.wait("at the goto target", miss_m, lambda m: m < GOTO_ARRIVED_M, GOTO_TIMEOUT_S)
+    track = TruthTrack.read(s.sitl.log_path)
+    end = track.samples[-1]
+    miss = math.dist(end.pos_enu_m, target)
+    assert miss < GOTO_ARRIVED_M, f"truly {miss:.2f} m from the target at the end"
+    tilt_deg, when_s = track.max_tilt_deg(track.lift_off_s(), end.t_s)
+    assert tilt_deg < GOTO_TILT_MAX_DEG, f"true tilt {tilt_deg:.1f} deg at sim {when_s:.2f} s"
+
+
 def mission_raw_items() -> list[RawItem]:
     """The example's two NAV_WAYPOINTs (frame 6, 30 m above home, acceptance radius 10 m,
     yaw NaN) near PX4 SITL's home: 315 m and 335 m from it on the Mars sphere."""

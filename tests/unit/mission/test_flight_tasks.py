@@ -114,6 +114,36 @@ def test_goto_respects_a_lower_speed_and_turns_the_short_way() -> None:
     assert refs[-1][1].yaw_rad == pytest.approx(math.radians(-10.0))
 
 
+# A long goto at NAV_SPEED: MAVSDK's goto example flies 190 m west from PX4 SITL's home. As one
+# rest-to-rest segment it took 237 s (a degree-9 segment averages 1/2.46 of its peak speed)
+# and moved 1 mm in its first 8 s, a hover where it started. It cruises now: L / v plus the
+# ramps' 2 x 2 v / a, 103 s; the first 2 m within 6 s (5.1 s, the ramp's C4 start; 36 s as
+# one segment).
+LONG_LEG_M = (-190.0, -15.0, 19.4)
+
+
+def test_a_long_goto_cruises_at_the_speed_limit_and_turns_on_the_way() -> None:
+    start = FlatReference.hold((0.0, 0.0, 0.6), 0.0)
+    task = goto_task(0.0, start, LONG_LEG_M, math.pi / 2, PARAMS.speed_mps, PARAMS)
+    length = norm(LONG_LEG_M)
+    v, a = PARAMS.speed_mps, PARAMS.accel_mps2
+    expected_s = length / v + 4.0 * v / a
+    assert task.end_s == pytest.approx(expected_s, rel=0.01)  # type: ignore[attr-defined]
+    refs = samples(task, 0.0, task.end_s + 0.1)  # type: ignore[attr-defined]
+    speeds = [norm(ref.vel_enu_mps) for _, ref in refs]
+    assert max(speeds) <= v + SLACK and max(speeds) > 0.99 * v
+    assert max(norm(ref.acc_enu_mps2) for _, ref in refs) <= a + SLACK
+    first_2m = next(t for t, ref in refs if norm(ref.pos_enu_m) > norm(start.pos_enu_m) + 2.0)
+    assert first_2m < 6.0, first_2m
+    end = refs[-1][1]
+    assert end.pos_enu_m == pytest.approx(LONG_LEG_M, abs=1e-9) and is_still(end)
+    assert end.yaw_rad == pytest.approx(math.pi / 2)
+    assert max(abs(ref.yaw_rate_rad_s) for _, ref in refs) <= PARAMS.yaw_rate_rad_s + SLACK
+    # C4: no jump in any derivative between samples (the pieces join at the ramp ends)
+    for (_, r0), (_, r1) in itertools.pairwise(refs):
+        assert norm(tuple(x - y for x, y in zip(r1.acc_enu_mps2, r0.acc_enu_mps2))) < 0.01
+
+
 @pytest.mark.parametrize(
     ("vel", "acc"),
     [
