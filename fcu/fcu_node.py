@@ -34,12 +34,13 @@ from fcu.estimation.health import EstimatorStatus
 from fcu.estimation.onboard import NAV_SOURCES, OnboardNavigation
 from fcu.fcu_params import NAV_ACTION_LAND, FcuParams, controller_name
 from fcu.health.failure_injection import FailureInjector, failure_rng
-from fcu.mission.failsafe import LinkWatch, NavWatch
+from fcu.mission.failsafe import AttitudeFailure, LinkWatch, NavWatch
 from fcu.mission.fence.fence_params import GeofenceParams
 from fcu.mission.flight_modes import FlightMode
 from fcu.mission.nav_params import NavParams
 from fcu.mission.navigator import (
     CurrentChanged,
+    HomeChanged,
     ItemReached,
     Navigator,
     NavigatorOutput,
@@ -151,8 +152,10 @@ class FcuNode:
         self.onboard: OnboardNavigation | None = None
         self._estimator_status: EstimatorStatus | None = None
         self.nav_watch = NavWatch()
+        self.attitude_failure = AttitudeFailure()
         self._nav_ready = False  # the estimator's pre-arm state last reported
         self._next_nav_check_usec = 0
+        self._estimator_resets = 0  # the estimator resets already said
         if nav_source == "ekf":
             self.onboard = OnboardNavigation(
                 self.params.table(EkfParams), VehicleParams().gravity_mps2
@@ -317,6 +320,7 @@ class FcuNode:
             comm_received=sum(link.counters.rx_messages for link in self.links.ground()),
             estimator=self.estimator_status(),
             imu=self.imu_sample,
+            home_enu_m=self.navigator.home_enu_m,
         )
 
     def estimator_status(self) -> EstimatorStatus | None:
@@ -604,12 +608,36 @@ class FcuNode:
             costs.add("logging", clock() - t3)
         if nav_out is not None:
             self._navigator_events(nav_out)
+            self._check_attitude(t_s, nav)
         # on the flight clock (from the first arming), so the checks fall on the same steps of
         # the flight whenever it started
         flight_usec = round(t_s * 1e6)
         if self.onboard is not None and flight_usec >= self._next_nav_check_usec:
             self._next_nav_check_usec = flight_usec + NAV_CHECK_PERIOD_USEC
             self._nav_failsafe()
+
+    def _check_attitude(self, t_s: float, nav: VehicleState) -> None:
+        """PX4's failure detector on the estimated attitude in the air (FD_FAIL_R/P and
+        their _TTRI): a vehicle past it has rolled over or is about to, and is disarmed, as
+        ArduPilot's crash check does, rather than left to drive its rotors along the ground."""
+        if not self.commander.armed or self.navigator.on_ground:
+            self.attitude_failure.reset()
+            return
+        p = self.fcu_params
+        failed = self.attitude_failure.check(
+            t_s,
+            nav.euler_rad[0],
+            nav.euler_rad[1],
+            (p.fail_roll_deg, p.fail_pitch_deg),
+            (p.fail_roll_time_s, p.fail_pitch_time_s),
+        )
+        if failed is None:
+            return
+        self.commander.disarm()
+        text = f"attitude failure: {failed}: disarmed"
+        if self.flight_log is not None:
+            self.flight_log.event(t_s, "failsafe", text=text)
+        self.status(mavlink2.MAV_SEVERITY_CRITICAL, text)
 
     @staticmethod
     def _log_estimator(log: FlightLog, onboard: OnboardNavigation, time_usec: int) -> None:
@@ -626,6 +654,14 @@ class FcuNode:
         """Act on the estimator's faults in the air (fcu.mission.failsafe.NavWatch): an IMU
         fault lands at once; a lost or rejected position aid dead-reckons on the IMU and the
         rangefinder and lands where it is, or only warns, as FS_NAV_ACTION says."""
+        estimator = self.onboard.estimator if self.onboard is not None else None
+        if estimator is not None and estimator.resets != self._estimator_resets:
+            self._estimator_resets = estimator.resets
+            self.status(
+                mavlink2.MAV_SEVERITY_CRITICAL,
+                f"estimator reset after a {estimator.reset_reason}: no navigation until it"
+                " has levelled again",
+            )
         status = self.estimator_status()
         nav = self.nav
         if status is None or nav is None:
@@ -682,6 +718,10 @@ class FcuNode:
                     self.flight_log.event(self.t_s, "current", seq=event.seq)
             elif isinstance(event, StatusText):
                 self.status(event.severity, event.text)
+            elif isinstance(event, HomeChanged):  # at once, as PX4 publishes a new home
+                self.send_ground(
+                    build_message(mavlink2.MAVLINK_MSG_ID_HOME_POSITION, self.snapshot())
+                )
         if nav_out.request_disarm and self.commander.armed:
             self.commander.disarm()
             self.status(mavlink2.MAV_SEVERITY_INFO, "landed: disarmed")

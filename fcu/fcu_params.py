@@ -134,6 +134,43 @@ class FcuParams:
         " and clears every failure in force",
         integer=True,
     )
+    # PX4's failure detector's attitude check (FD_FAIL_R / FD_FAIL_P, 60 deg; FD_FAIL_R_TTRI /
+    # FD_FAIL_P_TTRI, 0.3 s), acted on as ArduPilot's crash check acts: the motors are
+    # disarmed, so that a rolled-over vehicle does not drive itself along the ground
+    fail_roll_deg: float = param(
+        60.0,
+        name="FD_FAIL_R",
+        minimum=0.0,
+        maximum=180.0,
+        unit="deg",
+        description="estimated roll beyond which, held FD_FAIL_R_TTRI in the air, the vehicle"
+        " is disarmed as crashed; 0 disables",
+    )
+    fail_pitch_deg: float = param(
+        60.0,
+        name="FD_FAIL_P",
+        minimum=0.0,
+        maximum=180.0,
+        unit="deg",
+        description="estimated pitch beyond which, held FD_FAIL_P_TTRI in the air, the vehicle"
+        " is disarmed as crashed; 0 disables",
+    )
+    fail_roll_time_s: float = param(
+        0.3,
+        name="FD_FAIL_R_TTRI",
+        minimum=0.02,
+        maximum=5.0,
+        unit="s",
+        description="time (simulated) the roll must stay beyond FD_FAIL_R",
+    )
+    fail_pitch_time_s: float = param(
+        0.3,
+        name="FD_FAIL_P_TTRI",
+        minimum=0.02,
+        maximum=5.0,
+        unit="s",
+        description="time (simulated) the pitch must stay beyond FD_FAIL_P",
+    )
 
 
 def controller_name(params: FcuParams) -> str:

@@ -6,10 +6,13 @@
   GCS are wall-clock, which also keeps the failsafe honest at ``--speed max``, the problem
   ArduPilot and PX4 users hit with speed-ups, §6.2-6.3). It fires once per loss.
 * Simulator data loss: no HIL sensor frame for ``FS_SIM_TIMEOUT`` wall seconds.
+* Attitude failure (PX4's failure detector, FD_FAIL_R / FD_FAIL_P and their _TTRI times): the
+  estimated roll or pitch beyond its limit for its time in the air, on the simulated clock.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 
@@ -73,4 +76,43 @@ class NavWatch:
             if present and name not in self.reported:
                 self.reported.add(name)
                 return name
+        return None
+
+
+@dataclass(slots=True)
+class AttitudeFailure:
+    """Roll or pitch held beyond its limit: reported once per time in the air."""
+
+    since_s: list[float | None] = field(default_factory=lambda: [None, None])  # roll, pitch
+    reported: bool = False
+
+    def reset(self) -> None:
+        """On the ground: the next flight starts clean."""
+        self.since_s[:] = [None, None]
+        self.reported = False
+
+    def check(
+        self,
+        t_s: float,
+        roll_rad: float,
+        pitch_rad: float,
+        limits_deg: tuple[float, float],
+        times_s: tuple[float, float],
+    ) -> str | None:
+        """What failed ("roll 75 deg > 60", short enough for one STATUSTEXT with its
+        sentence), once, or None. A limit of 0 disables its axis."""
+        if self.reported:
+            return None
+        for axis, (name, angle) in enumerate((("roll", roll_rad), ("pitch", pitch_rad))):
+            limit = limits_deg[axis]
+            beyond = limit > 0.0 and not abs(math.degrees(angle)) <= limit  # NaN is beyond
+            if not beyond:
+                self.since_s[axis] = None
+                continue
+            since = self.since_s[axis]
+            if since is None:
+                self.since_s[axis] = since = t_s
+            if t_s - since >= times_s[axis] - 1e-9:
+                self.reported = True
+                return f"{name} {math.degrees(angle):.0f} deg > {limit:g}"
         return None

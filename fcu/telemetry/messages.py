@@ -107,6 +107,8 @@ class TelemetrySnapshot:
     estimator: EstimatorStatus | None = None
     # the last IMU sample the FCU took in (body FRD), None before the first one
     imu: ImuSample | None = None
+    # home, where returns go (world ENU): the launch point until a DO_SET_HOME moves it
+    home_enu_m: Vec3 = _ZERO3
 
     def __post_init__(self) -> None:
         if isinstance(self.time_usec, bool) or not isinstance(self.time_usec, int):
@@ -315,18 +317,21 @@ def build_position_target_local_ned(s: TelemetrySnapshot) -> OutgoingMessage:
 
 
 def build_home_position(s: TelemetrySnapshot) -> OutgoingMessage:
-    """HOME_POSITION (242): home lat/lon degE7, alt mm above the sphere; the local frame's
-    origin is home, so x = y = z = 0, with identity orientation and no approach vector."""
-    home = s.ltp.home
+    """HOME_POSITION (242): home lat/lon degE7, alt mm above the sphere, and x/y/z its
+    position in the local frame (NED, m), whose origin stays the launch point: 0 until a
+    DO_SET_HOME moves home (as PX4 publishes the new home and keeps its EKF origin); identity
+    orientation and no approach vector."""
+    home = s.ltp.to_geo(s.home_enu_m)
+    x, y, z = enu_to_ned(s.home_enu_m)
     return OutgoingMessage(
         "HOME_POSITION",
         {
             "latitude": to_degE7(home.lat_deg, kind="lat"),
             "longitude": to_degE7(home.lon_deg, kind="lon"),
             "altitude": round(home.alt_m * _MM_PER_M),
-            "x": 0.0,
-            "y": 0.0,
-            "z": 0.0,
+            "x": x,
+            "y": y,
+            "z": z,
             "q": _IDENTITY_QUAT,
             "approach_x": 0.0,
             "approach_y": 0.0,
@@ -642,7 +647,41 @@ def build(message_id: int, snapshot: TelemetrySnapshot) -> OutgoingMessage:
     return builder(message_id)(snapshot)
 
 
+# The range of each integer wire type; float fields are float32.
+_INT_RANGES = {
+    f"{sign}int{bits}_t": ((0, 2**bits - 1) if sign else (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1))
+    for sign in ("", "u")
+    for bits in (8, 16, 32, 64)
+}
+_FLOAT32_MAX = 3.4028234663852886e38
+_WIRE_TYPES: dict[type, dict[str, str]] = {}
+
+
+def _wire_types(cls: type) -> dict[str, str]:
+    types = _WIRE_TYPES.get(cls)
+    if types is None:
+        types = _WIRE_TYPES[cls] = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
+    return types
+
+
+def _fit(value: Any, wire_type: str) -> Any:
+    """``value`` within its wire type: an integer saturated at the type's limits, a float
+    beyond float32's range made +-inf (pymavlink's pack raises on either)."""
+    if isinstance(value, list):
+        return [_fit(v, wire_type) for v in value]
+    limits = _INT_RANGES.get(wire_type)
+    if limits is not None and isinstance(value, int):
+        return max(limits[0], min(limits[1], value))
+    if wire_type == "float" and isinstance(value, float) and abs(value) > _FLOAT32_MAX:
+        return math.copysign(math.inf, value)
+    return value
+
+
 def build_message(message_id: int, snapshot: TelemetrySnapshot) -> mavlink2.MAVLink_message:
-    """The pymavlink message :func:`build` describes, ready to send."""
+    """The pymavlink message :func:`build` describes, ready to send. A value outside its
+    field's wire type is saturated, not left to fail the pack: the FCU reports an absurd state
+    (a diverged estimate, a wreck) instead of dying on it."""
     name, fields = build(message_id, snapshot)
-    return getattr(mavlink2, f"MAVLink_{name.lower()}_message")(**fields)
+    cls = getattr(mavlink2, f"MAVLink_{name.lower()}_message")
+    types = _wire_types(cls)
+    return cls(**{key: _fit(value, types[key]) for key, value in fields.items()})

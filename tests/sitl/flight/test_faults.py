@@ -408,3 +408,36 @@ def test_second_run_on_the_same_ports_is_refused_and_the_first_keeps_running() -
             print(f"{case}: refused in {elapsed_s:.3f} s: {lines[0]}")
             assert_first_still_serves(first, gcs, f"after the refused second run ({case})")
         gcs.close()
+
+
+# ---- the attitude failure -------------------------------------------------------------------
+
+# The leg east asks for NAV_ACCEL, 1 m/s^2: 15 deg of pitch at Mars gravity. With FD_FAIL_P
+# lowered to 5 deg that is a failure after FD_FAIL_P_TTRI (0.3 s); at the default 60 deg only
+# a vehicle rolling over meets it.
+FAIL_PITCH_TEST_DEG = 5.0
+
+
+def test_an_attitude_past_the_failure_detector_disarms_in_the_air() -> None:
+    """Given FD_FAIL_P = 5 deg, when the vehicle pitches into a leg, then the FCU says
+    "attitude failure: pitch ..." (CRITICAL) and disarms in the air, as ArduPilot's crash
+    check does, instead of flying its rotors on."""
+    with running_sitl() as sitl:
+        gcs = GroundStation(sitl)
+        gcs.wait_heartbeat()
+        gcs.param_set("FD_FAIL_P", FAIL_PITCH_TEST_DEG, mavlink2.MAV_PARAM_TYPE_REAL32)
+        mission = [
+            mission_item(0, mavlink2.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, LOITER_UP_M),
+            mission_item(1, mavlink2.MAV_CMD_NAV_LOITER_TIME, 20.0, 0.0, LOITER_UP_M, param1=5.0),
+        ]
+        assert gcs.upload_mission(mission) == mavlink2.MAV_MISSION_ACCEPTED
+        ack = gcs.command(mavlink2.MAV_CMD_MISSION_START, 0, 1)
+        assert ack.result == mavlink2.MAV_RESULT_ACCEPTED, gcs.statustexts[-5:]
+        wait_altitude(gcs, LOITER_UP_M, 0.2, timeout_s=30.0)
+        text = gcs.wait_statustext("attitude failure: pitch", timeout_s=30.0)
+        where = gcs.latest["LOCAL_POSITION_NED"]  # the last one sent before the sentence
+        wait_disarmed(gcs, timeout_s=5.0)
+        gcs.close()
+    assert text.endswith(f"> {FAIL_PITCH_TEST_DEG:g}: disarmed"), text
+    assert -where.z > 1.0, f"disarmed at {-where.z:.2f} m: not in the air"
+    print(f"{text!r} at {-where.z:.2f} m up, {where.y:.2f} m east")

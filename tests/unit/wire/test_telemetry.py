@@ -24,6 +24,7 @@ from fcu.telemetry.messages import (
     OutgoingMessage,
     TelemetrySnapshot,
     build,
+    build_message,
     builder,
     cyclic_pwm_us,
     heading_cdeg,
@@ -125,6 +126,24 @@ def test_every_builder_packs_and_parses(message_id, changes):
     under the builder's message id."""
     msg = _build_wire(message_id, _snapshot(**changes))
     assert msg.get_msgId() == message_id
+
+
+# A diverged estimate: 3,000 km up (relative_alt in mm is beyond int32), moving at 1e40 m/s
+# (beyond float32), as a filter that ran away after a rollover reported before the FCU died
+# packing GLOBAL_POSITION_INT.
+ABSURD_NAV = _nav(pos_enu_m=(5e6, -5e6, 3e9), vel_enu_mps=(1e40, -1e40, 1e40))
+
+
+@pytest.mark.parametrize("message_id", sorted(BUILDERS))
+def test_an_absurd_state_is_saturated_on_the_wire_not_fatal(message_id):
+    msg = build_message(message_id, _snapshot(nav=ABSURD_NAV))
+    buffer = msg.pack(mavlink2.MAVLink(None, 1, 1))
+    decoded = mavlink2.MAVLink(None).parse_buffer(buffer)
+    assert decoded is not None and decoded[0].get_msgId() == message_id
+    if message_id == ID.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+        assert decoded[0].relative_alt == 2**31 - 1 and decoded[0].alt == 2**31 - 1
+    if message_id == ID.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+        assert decoded[0].vx == -math.inf and decoded[0].vy == math.inf  # NED: north, east
 
 
 def test_the_stream_table_and_the_builders_cover_the_same_messages():
@@ -275,6 +294,21 @@ def test_home_position_is_home_with_a_zero_local_origin():
 
 
 # ---- target -------------------------------------------------------------------------------
+
+
+def test_home_position_follows_a_moved_home_in_the_launch_frame():
+    """After DO_SET_HOME 10 m east, 20 m north (home is where returns go): HOME_POSITION
+    gives the new home's lat/lon/alt and its place in the local frame, whose origin stays
+    the launch point (NED x north 20, y east 10), as PX4 keeps its EKF origin."""
+    moved = (10.0, 20.0, 0.0)
+    msg = _build_wire(ID.MAVLINK_MSG_ID_HOME_POSITION, _snapshot(home_enu_m=moved))
+    geo = LTP.to_geo(moved)
+    assert (msg.latitude, msg.longitude) == (
+        to_degE7(geo.lat_deg, kind="lat"),
+        to_degE7(geo.lon_deg, kind="lon"),
+    )
+    assert msg.altitude == round(geo.alt_m * 1000)
+    _close((msg.x, msg.y, msg.z), (20.0, 10.0, 0.0))
 
 
 def test_position_target_from_the_reference_in_ned():
