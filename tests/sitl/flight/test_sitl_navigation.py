@@ -203,6 +203,45 @@ def test_default_fly_on_the_estimator_completes_and_its_error_is_the_navigation(
     )
 
 
+# The consistency figures: 99 % of the range and odometry test ratios below 1, and the
+# reported position accuracy covering the true error 95 % of the time, per axis, as
+# |estimate - truth| <= 1.96 sigma on every step with a reference (measured: 100 % of 24 273
+# ratios; 99.7 / 100.0 / 98.1 % east, north, up).
+RATIOS_BELOW_1_MIN = 0.99
+COVERAGE_MIN = 0.95
+AIDS = ("range", "vision_pos", "vision_vel", "vision_yaw")
+
+
+@pytest.mark.slow
+def test_default_fly_estimator_is_consistent(default_fly: Callable[[str], FlyRun]) -> None:
+    run = default_fly("feso")
+    assert run.returncode == 0, f"exit {run.returncode}\n{run.stdout}\n{run.stderr}"
+    log_path = Path(run.report["log_path"])
+    ratios = [
+        m["test_ratio"]
+        for _, m in messages(log_path, "/fcu/est/innovations")
+        if m["sensor"] in AIDS
+    ]
+    assert ratios, "no range or odometry innovation in the log"
+    below = sum(1 for r in ratios if r < 1.0) / len(ratios)
+    assert below >= RATIOS_BELOW_1_MIN, f"{100 * below:.2f} % of {len(ratios)} ratios below 1"
+    estimates = {round(t, 4): m for t, m in messages(log_path, "/fcu/est/state")}
+    truths = {round(t, 4): m for t, m in messages(log_path, "/sim/truth/state")}
+    covered, steps = [0, 0, 0], 0
+    for t, _ in messages(log_path, "/fcu/ctrl/ref"):
+        est, truth = estimates.get(round(t, 4)), truths.get(round(t, 4))
+        if est is None or truth is None:
+            continue
+        steps += 1
+        for axis in range(3):
+            error = abs(est["pos_enu_m"][axis] - truth["pos_enu_m"][axis])
+            covered[axis] += error <= 1.96 * est["pos_std_enu_m"][axis]
+    assert steps > 0.9 * run.report["sim_time_s"] * 400, f"{steps} steps compared"
+    coverage = [c / steps for c in covered]
+    assert min(coverage) >= COVERAGE_MIN, f"coverage east/north/up {coverage} over {steps} steps"
+    print(f"{100 * below:.2f} % of {len(ratios)} ratios < 1; coverage {coverage}")
+
+
 # ---- 2. ESTIMATOR_STATUS and the arming check, from pymavlink ----------------------------------
 
 ARM = mavlink2.MAV_CMD_COMPONENT_ARM_DISARM
