@@ -80,6 +80,20 @@ class Session:
                 raise AssertionError(f"{what}: not within {timeout_s:g} s; last value {value}")
             time.sleep(POLL_S)
 
+    def take_off(self, action: Action, above_m: float) -> None:
+        """arm, then takeoff, as the examples do, until the relative altitude passes
+        ``above_m``. MAVSDK's armed flag follows the HEARTBEAT (1 Hz): seen armed before the
+        take-off, so that a later "disarmed" is the landing's and not the pad's cached state."""
+        self.call("arm", action.arm)
+        self.wait("armed", self.telemetry.armed, lambda armed: armed, TELEMETRY_TIMEOUT_S)
+        self.call("takeoff", action.takeoff)
+        self.wait(
+            f"above {above_m:g} m",
+            lambda: self.telemetry.position().relative_altitude_m,
+            lambda alt: alt > above_m,
+            FLIGHT_TIMEOUT_S,
+        )
+
     def wait_health(self) -> None:
         """The examples' wait: is_global_position_ok and is_home_position_ok."""
         self.wait(
@@ -189,19 +203,9 @@ def test_takeoff_and_land_flies_up_and_back_down_on_the_pad(tmp_path: Path) -> N
         action = Action(s.system)
         takeoff_alt_m = s.call("get_takeoff_altitude", action.get_takeoff_altitude)
         s.wait_health()
-        s.call("arm", action.arm)
-        # MAVSDK's armed flag follows the HEARTBEAT (1 Hz): seen armed before the flight, so
-        # that "disarmed" below is the landing's and not the cached state from the pad
-        s.wait("armed", s.telemetry.armed, lambda armed: armed, TELEMETRY_TIMEOUT_S)
-        s.call("takeoff", action.takeoff)
         # the example sleeps 10 s of wall time, a long hover at --speed max; wait for the
         # take-off to end instead (its altitude reached), then land
-        s.wait(
-            "the take-off altitude",
-            lambda: s.telemetry.position().relative_altitude_m,
-            lambda alt: alt > takeoff_alt_m - 0.2,
-            FLIGHT_TIMEOUT_S,
-        )
+        s.take_off(action, takeoff_alt_m - 0.2)
         s.call("land", action.land)
         s.wait("landed, disarmed", s.telemetry.armed, lambda armed: not armed, FLIGHT_TIMEOUT_S)
     track = TruthTrack.read(s.sitl.log_path)
@@ -239,15 +243,7 @@ def test_goto_flies_to_the_target_from_a_reposition_sent_in_the_climb(tmp_path: 
         action = Action(s.system)
         s.wait_health()
         home_alt_m = s.call("home", s.telemetry.home).absolute_altitude_m
-        s.call("arm", action.arm)
-        s.wait("armed", s.telemetry.armed, lambda armed: armed, TELEMETRY_TIMEOUT_S)
-        s.call("takeoff", action.takeoff)
-        s.wait(
-            "the climb",
-            lambda: s.telemetry.position().relative_altitude_m,
-            lambda alt: alt > GOTO_SENT_ABOVE_M,
-            FLIGHT_TIMEOUT_S,
-        )
+        s.take_off(action, GOTO_SENT_ABOVE_M)
         s.call(
             "goto_location",
             action.goto_location,
