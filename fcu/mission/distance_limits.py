@@ -71,15 +71,18 @@ def first_waypoint_check(
     )
 
 
-def reposition_refusal(target: GeoPoint, here: GeoPoint, limit_m: float) -> str | None:
-    """None, or why a DO_REPOSITION to the point under ``target`` is denied: farther than
-    ``limit_m`` from the vehicle at ``here`` (``limit_m`` <= 0: no check)."""
+def reposition_refusal(
+    target: GeoPoint, here: GeoPoint, limit_m: float, what: str = "reposition"
+) -> str | None:
+    """None, or why a DO_REPOSITION (or another ``what``: an offboard global setpoint) to the
+    point under ``target`` is refused: farther than ``limit_m`` from the vehicle at ``here``
+    (``limit_m`` <= 0: no check)."""
     if limit_m <= 0.0:
         return None
     distance_m = surface_distance_m(here, target)
     if distance_m <= limit_m:
         return None
     return (
-        f"reposition refused: target too far away, {format_distance(distance_m)} from the"
+        f"{what} refused: target too far away, {format_distance(distance_m)} from the"
         f" vehicle, NAV_REPOS_DIST is {limit_m:g} m"
     )

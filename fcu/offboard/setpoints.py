@@ -1,7 +1,8 @@
 """Offboard setpoint messages: decoded, validated and put in the flight frame (pure).
 
 SET_ATTITUDE_TARGET with an attitude and a thrust becomes the acceleration it asks for
-(:func:`decode_attitude`); body-rate setpoints are refused.
+(:func:`decode_attitude`); body-rate setpoints become an attitude first
+(:mod:`fcu.offboard.body_rates`).
 
 SET_POSITION_TARGET_LOCAL_NED (frames LOCAL_NED 1 and BODY_NED 8) and
 SET_POSITION_TARGET_GLOBAL_INT (frames GLOBAL_INT 5, GLOBAL_RELATIVE_ALT_INT 6,
@@ -273,12 +274,13 @@ def decode_attitude(
     attitude's heading its yaw. The reference generator then keeps it within NAV_ACCEL (so the
     tilt within its limit) and NAV_SPEED: a held attitude accelerates the vehicle up to the
     speed limit and no further, as a pilot's stick would not. Refused: body-rate setpoints
-    (attitude ignored), a thrust vector (THRUST_BODY_SET), no thrust, a thrust outside 0..1, a
-    quaternion that is not finite or (almost) zero.
+    (attitude ignored: :mod:`fcu.offboard.body_rates` turns them into an attitude first), a
+    thrust vector (THRUST_BODY_SET), no thrust, a thrust outside 0..1, a quaternion that is not
+    finite or (almost) zero.
     """
     mask = int(msg.type_mask)
     if mask & IGNORE_ATTITUDE:
-        return Refusal("rates", f"{ATTITUDE_NAME} refused: body-rate setpoints are not supported")
+        return Refusal("rates", f"{ATTITUDE_NAME} refused: body rates without their attitude")
     if mask & THRUST_BODY_SET:
         return Refusal("thrust", f"{ATTITUDE_NAME} refused: a thrust vector is not supported")
     if mask & IGNORE_THROTTLE:

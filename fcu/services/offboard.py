@@ -4,22 +4,30 @@ SET_POSITION_TARGET_LOCAL_NED and SET_POSITION_TARGET_GLOBAL_INT are decoded by
 fcu.offboard.setpoints; a valid one is proof of life (fcu.offboard.signal, wall clock) whatever
 the mode, and is handed to the navigator, which flies it only in OFFBOARD. A refused one is
 counted and said by STATUSTEXT (each kind at most once a second), never flown, and is no proof
-of life. SET_ATTITUDE_TARGET with an attitude and a thrust is flown as the acceleration it asks
-for (body-rate setpoints are refused). Each tick (wall clock) checks the signal in OFFBOARD:
-older than COM_OF_LOSS_T, armed, the vehicle falls back (COM_OBL_RC_ACT / NAV_RCL_ACT), says
-so (CRITICAL) and heartbeats the new mode at once; not while frames wait unread on a ground
-link (this process was descheduled: on a loaded machine it can miss a second, and the
-setpoints are there).
+of life; a global one farther than NAV_REPOS_DIST from the vehicle is refused as a
+DO_REPOSITION is. SET_ATTITUDE_TARGET with an attitude and a thrust is flown as the
+acceleration it asks for; with body rates, as the attitude they turn to
+(fcu.offboard.body_rates). Each tick (wall clock) checks the signal in OFFBOARD: older than
+COM_OF_LOSS_T, armed, the vehicle falls back (COM_OBL_RC_ACT / NAV_RCL_ACT), says so
+(CRITICAL) and heartbeats the new mode at once; not while frames wait unread on a ground link
+(this process was descheduled: on a loaded machine it can miss a second, and the setpoints
+are there).
 """
 
 from __future__ import annotations
 
+import math
 import select
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fcu.guidance.setpoint_follower import SetpointTarget
+from fcu.mission.distance_limits import reposition_refusal
 from fcu.mission.flight_modes import FlightMode
+from fcu.offboard.body_rates import RateIntegrator, rates_as_attitude, reference_attitude
 from fcu.offboard.setpoints import (
+    GLOBAL_NAME,
+    IGNORE_ATTITUDE,
     AttitudeSetpoint,
     GlobalIntSetpoint,
     LocalNedSetpoint,
@@ -31,6 +39,8 @@ from fcu.offboard.setpoints import (
 from fcu.offboard.signal import OffboardSignal, fallback_mode
 from fcu.services.base import NodeContext
 from fcu.services.heartbeat import HeartbeatService
+from sim_bridge.common.frames import euler_enu_flu_to_ned_frd, quat_from_euler_zyx
+from sim_bridge.common.geodesy import DEGE7_PER_DEG, GeoPoint
 from sim_bridge.plant.vehicle import VehicleParams
 from sim_bridge.wire.link import UdpLink
 
@@ -46,21 +56,33 @@ class OffboardService:
         self._node = node
         self.signal = signal
         self._heartbeat = heartbeat
+        self._rates = RateIntegrator()
 
     def handle(self, link: UdpLink, msg: mavlink2.MAVLink_message, now_s: float) -> None:
         del link
         node = self._node
         kind = msg.get_type()
         if kind == "SET_ATTITUDE_TARGET":
-            decoded = decode_attitude(
-                AttitudeSetpoint(
-                    msg.type_mask,
-                    (msg.q[0], msg.q[1], msg.q[2], msg.q[3]),
-                    (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate),
-                    msg.thrust,
-                ),
-                node.params.table(VehicleParams).gravity_mps2,
-                node.fcu_params.hover_thrust,
+            gravity = node.params.table(VehicleParams).gravity_mps2
+            setpoint: AttitudeSetpoint | Refusal = AttitudeSetpoint(
+                msg.type_mask,
+                (msg.q[0], msg.q[1], msg.q[2], msg.q[3]),
+                (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate),
+                msg.thrust,
+            )
+            if msg.type_mask & IGNORE_ATTITUDE:  # body rates: the attitude they turn to
+                nav, flying = node.nav, node.nav_out.reference if node.nav_out else None
+                here = None
+                if flying is not None:  # the attitude of the acceleration being flown
+                    here = reference_attitude(flying.acc_enu_mps2, flying.yaw_rad, gravity)
+                elif nav is not None:  # on the ground
+                    here = quat_from_euler_zyx(*euler_enu_flu_to_ned_frd(nav.euler_rad))
+                tilt_max = math.atan(node.navigator.params.accel_mps2 / gravity)
+                setpoint = rates_as_attitude(setpoint, self._rates, node.t_s, here, tilt_max)
+            decoded = (
+                setpoint
+                if isinstance(setpoint, Refusal)
+                else decode_attitude(setpoint, gravity, node.fcu_params.hover_thrust)
             )
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
             euler = node.nav.euler_rad if node.nav is not None else (0.0, 0.0, 0.0)
@@ -92,11 +114,31 @@ class OffboardService:
                 node.navigator.ltp,
                 node.navigator.ground_alt_enu_m,
             )
+            if not isinstance(decoded, Refusal):
+                decoded = self._within_reach(decoded, msg.lat_int, msg.lon_int)
         if isinstance(decoded, Refusal):
             self._refuse(decoded, now_s)
             return
         self.signal.accept(now_s)
         node.navigator.offboard_setpoint(node.t_s, decoded)
+
+    def _within_reach(
+        self, target: SetpointTarget, lat_e7: int, lon_e7: int
+    ) -> SetpointTarget | Refusal:
+        """A global setpoint's position (``lat_e7``, ``lon_e7``, degE7) no farther than
+        NAV_REPOS_DIST from the vehicle, along the sphere: the limit a DO_REPOSITION has (PX4
+        has none: coordinates meant for another planet would send the vehicle thousands of
+        kilometres across this one)."""
+        node = self._node
+        if target.pos_enu_m is None or node.nav is None:
+            return target
+        too_far = reposition_refusal(
+            GeoPoint(lat_e7 / DEGE7_PER_DEG, lon_e7 / DEGE7_PER_DEG, 0.0),
+            node.navigator.ltp.to_geo(node.nav.pos_enu_m),
+            node.navigator.params.reposition_dist_max_m,
+            what=GLOBAL_NAME,
+        )
+        return target if too_far is None else Refusal("distance", too_far)
 
     def _refuse(self, refusal: Refusal, now_s: float) -> None:
         if self.signal.refused[refusal.kind] == 0 and self._node.flight_log is not None:

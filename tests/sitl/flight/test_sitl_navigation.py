@@ -24,6 +24,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import orjson
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 from sitl_harness import GroundStation, running_sitl
@@ -33,6 +34,7 @@ from truth_log import TruthTrack, first_text, messages, statustexts
 from fcu.estimation.ekf_params import EkfParams
 from fcu.estimation.health import EstimatorFlags
 from fcu.mission.nav_params import NavParams
+from logs.reader import open_log
 from sim_bridge.common.geodesy import LocalTangentPlane
 from sim_bridge.sim_params import SimParams
 
@@ -216,25 +218,36 @@ AIDS = ("range", "vision_pos", "vision_vel", "vision_yaw")
 def test_default_fly_estimator_is_consistent(default_fly: Callable[[str], FlyRun]) -> None:
     run = default_fly("feso")
     assert run.returncode == 0, f"exit {run.returncode}\n{run.stdout}\n{run.stderr}"
-    log_path = Path(run.report["log_path"])
-    ratios = [
-        m["test_ratio"]
-        for _, m in messages(log_path, "/fcu/est/innovations")
-        if m["sensor"] in AIDS
-    ]
+    ratios: list[float] = []
+    estimates: dict[int, dict] = {}  # by log time (ns): the step's estimate, truth, reference
+    truths: dict[int, list[float]] = {}
+    steps_with_reference: list[int] = []
+    log = open_log(Path(run.report["log_path"]))
+    topics = ["/fcu/est/innovations", "/fcu/est/state", "/sim/truth/state", "/fcu/ctrl/ref"]
+    for m in log.iter_messages(topics):  # one pass over the log
+        topic = m.topic
+        if topic == "/fcu/ctrl/ref":
+            steps_with_reference.append(m.log_time)
+            continue
+        data = orjson.loads(m.data)
+        if topic == "/fcu/est/innovations":
+            if data["sensor"] in AIDS:
+                ratios.append(data["test_ratio"])
+        elif topic == "/fcu/est/state":
+            estimates[m.log_time] = data
+        else:
+            truths[m.log_time] = data["pos_enu_m"]
     assert ratios, "no range or odometry innovation in the log"
     below = sum(1 for r in ratios if r < 1.0) / len(ratios)
     assert below >= RATIOS_BELOW_1_MIN, f"{100 * below:.2f} % of {len(ratios)} ratios below 1"
-    estimates = {round(t, 4): m for t, m in messages(log_path, "/fcu/est/state")}
-    truths = {round(t, 4): m for t, m in messages(log_path, "/sim/truth/state")}
     covered, steps = [0, 0, 0], 0
-    for t, _ in messages(log_path, "/fcu/ctrl/ref"):
-        est, truth = estimates.get(round(t, 4)), truths.get(round(t, 4))
+    for t in steps_with_reference:
+        est, truth = estimates.get(t), truths.get(t)
         if est is None or truth is None:
             continue
         steps += 1
         for axis in range(3):
-            error = abs(est["pos_enu_m"][axis] - truth["pos_enu_m"][axis])
+            error = abs(est["pos_enu_m"][axis] - truth[axis])
             covered[axis] += error <= 1.96 * est["pos_std_enu_m"][axis]
     assert steps > 0.9 * run.report["sim_time_s"] * 400, f"{steps} steps compared"
     coverage = [c / steps for c in covered]

@@ -174,9 +174,10 @@ def test_offboard_10_m_steps_in_gusts_then_the_stream_stops_at_speed_5(tmp_path:
     10 m east and then 10 m north, then the true track overshoots neither step by more than
     10 % and never tilts beyond FLT_TILT_MAX, POSITION_TARGET_LOCAL_NED echoes the reference
     arriving at the setpoint; SET_ATTITUDE_TARGET rolled 20 deg right facing north accelerates
-    the vehicle east within the tilt limit; when the planner then falls silent, it falls back to
-    Return (COM_OBL_RC_ACT 0 without manual control: NAV_RCL_ACT 2) within COM_OF_LOSS_T
-    + 0.5 s of wall time, however fast simulated time runs."""
+    the vehicle east within the tilt limit, and body rates rolling it back left slow it; when
+    the planner then falls silent, it falls back to Return (COM_OBL_RC_ACT 0 without manual
+    control: NAV_RCL_ACT 2) within COM_OF_LOSS_T + 0.5 s of wall time, however fast simulated
+    time runs."""
     steps = [(0.0, 10.0, -5.0), (10.0, 10.0, -5.0)]
     windows: list[tuple[float, float]] = []
     with (
@@ -215,6 +216,20 @@ def test_offboard_10_m_steps_in_gusts_then_the_stream_stops_at_speed_5(tmp_path:
                 gs.receive(PERIOD_S)
             attitude_from_s = start_s
         attitude_to_s = sim_time_s(gs)
+        # body rates + thrust (MAVSDK's set_attitude_rate, type_mask 128): 20 deg/s to the
+        # left for 1 s from the held right roll, then none for 1 s: the vehicle rolls through
+        # level to the left and sheds the speed east it had gained
+        for roll_rate, sim_s in ((-math.radians(20.0), 1.0), (0.0, 1.0)):
+            start_s = sim_time_s(gs)
+            deadline = time.monotonic() + FLIGHT_WAIT_S
+            while sim_time_s(gs) - start_s < sim_s:
+                assert time.monotonic() < deadline, "the rate setpoints: sim time stalled"
+                gs.mav.set_attitude_target_send(
+                    0, gs.target_system, 1, 128, level, roll_rate, 0.0, 0.0, 0.5
+                )
+                planner.last_sent_s = time.monotonic()
+                gs.receive(PERIOD_S)
+        rates_to_s = sim_time_s(gs)
         stopped = planner.last_sent_s
         silence_s = wait_mode_after_stop(gs, FlightMode.RTL, stopped)
         gs.wait_statustext("offboard signal lost")
@@ -228,6 +243,17 @@ def test_offboard_10_m_steps_in_gusts_then_the_stream_stops_at_speed_5(tmp_path:
           f" max tilt {tilt_deg:.1f} deg")  # fmt: skip
     # ATTITUDE_S of simulated time at NAV_ACCEL (1 m/s^2, the ramp in ~0.5 s): over 1 m/s east
     assert east_mps > 1.0, east_mps
+    assert tilt_deg <= TILT_LIMIT_DEG, tilt_deg
+    turned = truth.between(attitude_to_s, rates_to_s)
+    slowed_mps = turned[-1].vel_enu_mps[0] - turned[0].vel_enu_mps[0]
+    rolled_deg = math.degrees(turned[-1].euler_rad[0] - turned[0].euler_rad[0])
+    tilt_deg, _ = truth.max_tilt_deg(attitude_to_s, rates_to_s)
+    print(f"rates: {slowed_mps:+.2f} m/s east, rolled {rolled_deg:+.1f} deg")
+    # 20 deg to the left asked (from the held roll's 15 deg, NAV_ACCEL's tilt, to 5 deg left):
+    # at least half of it flown (the wind's lean is in both ends and cancels), and the speed
+    # east falling; the rates were flown as setpoints, not as a lost signal: the fallback came
+    # COM_OF_LOSS_T after the last of them (asserted above)
+    assert rolled_deg < -10.0 and slowed_mps < 0.0, (rolled_deg, slowed_mps)
     assert tilt_deg <= TILT_LIMIT_DEG, tilt_deg
     starts = [(0.0, 0.0), (0.0, 10.0)]  # (north, east) where each step starts
     for (north0, east0), target, (t0, t1) in zip(starts, steps, windows, strict=True):
@@ -247,8 +273,9 @@ def test_offboard_10_m_steps_in_gusts_then_the_stream_stops_at_speed_5(tmp_path:
 
 def test_offboard_refusals_acks_and_the_loss_fallback_at_speed_1() -> None:
     """Given a vehicle on the pad at --speed 1: invalid setpoints (FORCE_SET with an
-    acceleration, frame LOCAL_OFFSET_NED, NaN position, yaw alone, and SET_ATTITUDE_TARGET
-    with body rates) are each refused by STATUSTEXT and are no proof of life: OFFBOARD is
+    acceleration, frame LOCAL_OFFSET_NED, NaN position, yaw alone, a global position 3,689 km
+    away, and SET_ATTITUDE_TARGET with a NaN body rate) are each refused by STATUSTEXT and
+    are no proof of life: OFFBOARD is
     accepted disarmed (PX4's table) but arming in it is TEMPORARILY_REJECTED, one ACK per
     command; armed in Hold, OFFBOARD without a stream is TEMPORARILY_REJECTED too. With a
     stream it is accepted and the vehicle takes off; when the stream stops, Return comes
@@ -266,10 +293,18 @@ def test_offboard_refusals_acks_and_the_loss_fallback_at_speed_1() -> None:
         for fields, text in invalid:
             planner.stream_for(0.2, **fields)
             gs.wait_statustext(text)
+        # a global position at PX4 SITL's Zurich home, 3,689 km from Jezero on the Mars sphere:
+        # beyond NAV_REPOS_DIST (900 m), as a DO_REPOSITION there would be
+        position_only = 0b1101_1111_1000  # velocity, acceleration, yaw and yaw rate ignored
+        gs.mav.set_position_target_global_int_send(
+            0, gs.target_system, 1, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, position_only,
+            473977420, 85455940, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+        )  # fmt: skip
+        gs.wait_statustext("SET_POSITION_TARGET_GLOBAL_INT refused: target too far away, 3,6")
         # body rates + thrust (MAVSDK's set_attitude_rate: type_mask 128, attitude ignored)
         gs.mav.set_attitude_target_send(0, gs.target_system, 1, 128, [1.0, 0.0, 0.0, 0.0],
-                                        0.1, 0.0, 0.0, 0.6)  # fmt: skip
-        gs.wait_statustext("body-rate setpoints are not supported")
+                                        math.nan, 0.0, 0.0, 0.6)  # fmt: skip
+        gs.wait_statustext("a body rate is not a number")
         ack = gs.set_mode(6, 0)
         assert ack.result == ACCEPTED, ack  # disarmed: always accepted
         extra = gs.poll("COMMAND_ACK", lambda m: m.command == SET_MODE, timeout_s=0.5)

@@ -146,6 +146,14 @@ def test_a_limit_of_zero_disables_the_check() -> None:
     assert reposition_refusal(ZURICH, JEZERO_HOME, 0.0) is None
 
 
+def test_an_offboard_global_setpoint_is_refused_in_its_own_name() -> None:
+    text = reposition_refusal(ZURICH, JEZERO_HOME, LIMIT_M, what="SET_POSITION_TARGET_GLOBAL_INT")
+    assert text is not None and text.startswith(
+        "SET_POSITION_TARGET_GLOBAL_INT refused: target too far away, 3,689 km from the vehicle"
+    ), text
+    assert reposition_refusal(JEZERO_HOME, JEZERO_HOME, LIMIT_M, what="x") is None
+
+
 def test_the_mission_protocol_refuses_what_its_mission_check_refuses() -> None:
     """Given the node's check installed, when a valid mission to Zurich is uploaded at
     Jezero, then the final MISSION_ACK carries the check's code, a STATUSTEXT its sentence,
