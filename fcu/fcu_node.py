@@ -35,7 +35,7 @@ from fcu.estimation.onboard import NAV_SOURCES, OnboardNavigation
 from fcu.fcu_params import NAV_ACTION_LAND, FcuParams, controller_name
 from fcu.health.failure_injection import FailureInjector, failure_rng
 from fcu.mission.failsafe import AttitudeFailure, LinkWatch, NavWatch
-from fcu.mission.fence.fence_params import GeofenceParams
+from fcu.mission.fence.fence_params import GF_ACTION_NONE, GeofenceParams
 from fcu.mission.flight_modes import FlightMode
 from fcu.mission.nav_params import NavParams
 from fcu.mission.navigator import (
@@ -296,6 +296,8 @@ class FcuNode:
 
     def snapshot(self) -> TelemetrySnapshot:
         nav_out = self.nav_out
+        fence_params = self.navigator.fence_params
+        fence_present = self.navigator.fence_monitor.active(fence_params)
         nav = self.nav or VehicleState.hover((0.0, 0.0, 0.0))
         control = self.last_output.control
         return TelemetrySnapshot(
@@ -321,6 +323,9 @@ class FcuNode:
             estimator=self.estimator_status(),
             imu=self.imu_sample,
             home_enu_m=self.navigator.home_enu_m,
+            geofence_present=fence_present,
+            geofence_enabled=fence_present and int(fence_params.action) != GF_ACTION_NONE,
+            geofence_breached=self.navigator.fence_monitor.outside,
         )
 
     def estimator_status(self) -> EstimatorStatus | None:

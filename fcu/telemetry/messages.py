@@ -109,6 +109,11 @@ class TelemetrySnapshot:
     imu: ImuSample | None = None
     # home, where returns go (world ENU): the launch point until a DO_SET_HOME moves it
     home_enu_m: Vec3 = _ZERO3
+    # the geofence: something to check (a fence uploaded or a GF_MAX_* limit), acted on
+    # (GF_ACTION not 0), and the vehicle outside it now
+    geofence_present: bool = False
+    geofence_enabled: bool = False
+    geofence_breached: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.time_usec, bool) or not isinstance(self.time_usec, int):
@@ -372,6 +377,7 @@ SENSOR_POSITION_CONTROL_BITS = (
 )
 SENSOR_MOTOR_BIT = mavlink2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
 SENSOR_PREARM_BIT = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+SENSOR_GEOFENCE_BIT = mavlink2.MAV_SYS_STATUS_GEOFENCE  # as PX4 reports its geofence
 SENSORS_PRESENT = (
     SENSOR_IMU_BITS
     | SENSOR_NAV_BIT
@@ -393,7 +399,9 @@ def sys_status_bits(s: TelemetrySnapshot) -> tuple[int, int, int]:
     Sensors, navigation and the pre-arm check are always enabled; controllers and motor
     outputs only while armed. Health: IMU bits per ``imu_ok``, navigation per ``nav_ok``,
     attitude control needs the IMU, position control needs navigation, motor outputs need the
-    simulator link, and the pre-arm bit is ``armable``.
+    simulator link, and the pre-arm bit is ``armable``. The geofence bit is present with
+    something to check, enabled when a breach is acted on, healthy while the vehicle is
+    inside.
     """
     enabled = SENSOR_IMU_BITS | SENSOR_NAV_BIT | SENSOR_PREARM_BIT
     if s.armed:
@@ -420,6 +428,12 @@ def sys_status_bits(s: TelemetrySnapshot) -> tuple[int, int, int]:
             health |= SENSOR_LASER_BIT
         if est.imu_lost:
             health &= ~(SENSOR_IMU_BITS | SENSOR_ATTITUDE_CONTROL_BITS)
+    if s.geofence_present:
+        present |= SENSOR_GEOFENCE_BIT
+        if s.geofence_enabled:
+            enabled |= SENSOR_GEOFENCE_BIT
+        if not s.geofence_breached:
+            health |= SENSOR_GEOFENCE_BIT
     return present, enabled, health
 
 

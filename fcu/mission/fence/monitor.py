@@ -37,6 +37,11 @@ class FenceMonitor:
         """True if there is anything to check."""
         return not self.fence.empty or params.max_hor_dist_m > 0.0 or params.max_ver_dist_m > 0.0
 
+    @property
+    def outside(self) -> bool:
+        """True from a breach until the vehicle is back inside (or the monitor is reset)."""
+        return self._outside
+
     def reset(self) -> None:
         """Forget a breach in progress (on the ground, or with a new fence)."""
         self._outside = False

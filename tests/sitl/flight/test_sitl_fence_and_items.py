@@ -109,6 +109,9 @@ def airfield_fence() -> list[dict]:
     return items
 
 
+GEOFENCE_BIT = mavlink2.MAV_SYS_STATUS_GEOFENCE
+
+
 def test_fence_rally_and_the_px4_plan_flown_whole(tmp_path: Path) -> None:
     with running_sitl(speed="max", log_dir=tmp_path) as sitl:
         gcs = GroundStation(sitl)
@@ -121,6 +124,16 @@ def test_fence_rally_and_the_px4_plan_flown_whole(tmp_path: Path) -> None:
             assert [(m.command, m.x, m.y, m.param1) for m in got] == [
                 (f["command"], f["x"], f["y"], f["param1"]) for f in fence
             ]
+            # SYS_STATUS's geofence bit, as PX4 reports it: present (a fence to check),
+            # enabled (GF_ACTION 2, hold), healthy (the vehicle is inside)
+            status = gcs.wait(
+                "SYS_STATUS",
+                lambda m: m.onboard_control_sensors_present & GEOFENCE_BIT,
+                timeout_s=5.0,
+                what="SYS_STATUS with the geofence present",
+            )
+            assert status.onboard_control_sensors_enabled & GEOFENCE_BIT, status
+            assert status.onboard_control_sensors_health & GEOFENCE_BIT, status
             rally = [fence_point(0, mavlink2.MAV_CMD_NAV_RALLY_POINT, 5.0, 5.0, 0.0)]
             assert typed_upload(gcs, rally, RALLY) == mavlink2.MAV_MISSION_ACCEPTED
             assert len(typed_download(gcs, RALLY)) == 1
@@ -152,6 +165,13 @@ def test_fence_rally_and_the_px4_plan_flown_whole(tmp_path: Path) -> None:
                 what="disarmed after the landing",
             )
             reached = [seq for seq, _ in gcs.reached]
+            # HOME_POSITION follows the plan's DO_SET_HOME, 2 m north, in the launch frame
+            gcs.wait(
+                "HOME_POSITION",
+                lambda m: abs(m.x - 2.0) < 0.01 and abs(m.y) < 0.01,
+                timeout_s=5.0,
+                what="HOME_POSITION at the home DO_SET_HOME moved 2 m north",
+            )
         finally:
             gcs.close()
         sitl.stop()

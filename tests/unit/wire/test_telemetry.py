@@ -400,6 +400,29 @@ def test_each_failure_clears_exactly_its_health_bits(failure, unhealthy):
     assert {name for name, ok in health.items() if not ok} == unhealthy
 
 
+GEOFENCE_BIT = mavlink2.MAV_SYS_STATUS_GEOFENCE
+
+
+def test_the_geofence_bit_is_present_with_a_fence_enabled_when_acted_on_healthy_inside():
+    def bits(**fence):
+        msg = _build_wire(ID.MAVLINK_MSG_ID_SYS_STATUS, _snapshot(**fence))
+        return tuple(
+            bool(field & GEOFENCE_BIT)
+            for field in (
+                msg.onboard_control_sensors_present,
+                msg.onboard_control_sensors_enabled,
+                msg.onboard_control_sensors_health,
+            )
+        )
+
+    assert bits() == (False, False, False)  # no fence, no GF_MAX_* limit
+    assert bits(geofence_present=True, geofence_enabled=True) == (True, True, True)
+    inside_warn_only = bits(geofence_present=True)  # GF_ACTION 0
+    assert inside_warn_only == (True, False, True)
+    breached = bits(geofence_present=True, geofence_enabled=True, geofence_breached=True)
+    assert breached == (True, True, False)
+
+
 def test_lockstep_stalls_are_errors_count1_saturated_at_uint16():
     assert _build_wire(ID.MAVLINK_MSG_ID_SYS_STATUS, _snapshot(stalls=7)).errors_count1 == 7
     saturated = _build_wire(ID.MAVLINK_MSG_ID_SYS_STATUS, _snapshot(stalls=70_000))
