@@ -31,8 +31,9 @@ the whole measurement is rejected (as EKF2's aid sources are). Accepted rows are
 update with S inverted in closed form (at most 3 rows: the same result as EKF2's scalar
 updates one after another, the rows' noises being independent; Joseph form is not needed
 with the symmetrising step), and the error is injected into the nominal state. An update
-may be restricted to some of the error states (``fuse``'s ``corrects``): the rangefinder's
-corrects the vertical channel only (:mod:`fcu.estimation.estimator` says why). The
+may be restricted to some of the error states (``fuse``'s ``corrects``): the rangefinder's,
+while the odometry does not aid the horizontal states, corrects the vertical channel only
+(:mod:`fcu.estimation.aiding` says why). The
 covariance reset of the attitude injection (a Jacobian of I - [dtheta/2]x) is taken as I:
 dtheta stays below the tilt gate's reach of a few milliradians per fusion.
 """

@@ -61,10 +61,10 @@ _REFINE_STEPS = 8  # bisection steps between the last failing and first passing 
 _T_MIN_S = 1e-3  # numerical floor on a segment's duration
 
 
-def cruise_speed(vmax: float) -> float:
-    """The speed a constant-velocity segment may hold under the limit ``vmax``: the margin
-    every segment is planned to, so such a segment passes the limit check exactly."""
-    return vmax * (1.0 - _MARGIN)
+def planned_limit(limit: float) -> float:
+    """``limit`` less the margin every segment is planned to: the speed a constant-velocity
+    segment may hold, or the yaw rate a segment may peak at, and still pass the checks."""
+    return limit * (1.0 - _MARGIN)
 
 
 # Snap of a short move: the flat controller feeds the reference snap forward to the cyclic

@@ -37,8 +37,8 @@ from fcu.guidance.hermite import (
     add,
     b_basis,
     bisector_speed,
-    cruise_speed,
     norm,
+    planned_limit,
     scale,
     segment_duration,
     sub,
@@ -130,7 +130,7 @@ def _with_cruise(
     """The waypoints with the two ramp ends inserted into every long rest-to-rest leg, their
     headings, and the forced crossing (unit direction, speed) of each inserted one by index."""
     ramp = cruise_ramp_m(vmax, amax)
-    speed = cruise_speed(vmax)
+    speed = planned_limit(vmax)
     # a short ramp (a slow cruise) can fall under the snap floor of a short move, which the
     # ramp's end speed cannot wait out: then no leg cruises
     if (
@@ -153,7 +153,7 @@ def _with_cruise(
             not a.pass_through
             and not b.pass_through
             and length >= 3.0 * ramp
-            and abs(dyaw) * SMOOTHSTEP_D1_PEAK <= ymax * (1.0 - 1e-3) * cruise_s
+            and abs(dyaw) * SMOOTHSTEP_D1_PEAK <= planned_limit(ymax) * cruise_s
         ):
             unit = scale(leg, 1.0 / length)
             for distance, yaw in ((ramp, yaws[i - 1]), (length - ramp, yaws[i])):

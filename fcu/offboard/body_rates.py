@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 
+from fcu.guidance.reference import FlatReference
 from fcu.offboard.setpoints import (
     ATTITUDE_NAME,
     IGNORE_ATTITUDE,
@@ -36,11 +37,11 @@ from sim_bridge.common.frames import (
     quat_multiply,
     quat_normalize,
 )
-from sim_bridge.common.state import Vec3
+from sim_bridge.common.state import Vec3, VehicleState
 
 Quat = tuple[float, float, float, float]
 
-RESTART_S = 0.5  # a rate stream silent this long (simulated) starts again from the vehicle
+RESTART_S = 0.5  # a rate stream silent this long (simulated) starts again
 
 
 def reference_attitude(acc_enu_mps2: Vec3, yaw_enu_rad: float, gravity_mps2: float) -> Quat:
@@ -59,6 +60,18 @@ def reference_attitude(acc_enu_mps2: Vec3, yaw_enu_rad: float, gravity_mps2: flo
     return quat_from_euler_zyx(*euler_enu_flu_to_ned_frd((roll, pitch, yaw_enu_rad)))
 
 
+def start_attitude(
+    reference: FlatReference | None, vehicle: VehicleState | None, gravity_mps2: float
+) -> Quat | None:
+    """Where a rate stream starts turning from: the attitude of the acceleration being flown
+    (``reference``), on the ground the vehicle's attitude, None without either."""
+    if reference is not None:
+        return reference_attitude(reference.acc_enu_mps2, reference.yaw_rad, gravity_mps2)
+    if vehicle is not None:
+        return quat_from_euler_zyx(*euler_enu_flu_to_ned_frd(vehicle.euler_rad))
+    return None
+
+
 class RateIntegrator:
     """The attitude target a body-rate stream has turned to."""
 
@@ -69,14 +82,14 @@ class RateIntegrator:
         self._t_s = -math.inf
 
     def attitude(
-        self, t_s: float, rates_frd_rad_s: Vec3, vehicle_q_ned_frd: Quat, tilt_max_rad: float
+        self, t_s: float, rates_frd_rad_s: Vec3, start_q_ned_frd: Quat, tilt_max_rad: float
     ) -> Quat:
-        """The target after the rates held since the last setpoint (from the vehicle's
-        attitude at a start), its roll and pitch within ``tilt_max_rad``."""
+        """The target after the rates held since the last setpoint (from ``start_q_ned_frd``
+        at a start), its roll and pitch within ``tilt_max_rad``."""
         q = self._q_ned_frd
         dt_s = t_s - self._t_s
         if q is None or not 0.0 <= dt_s <= RESTART_S:
-            q, dt_s = vehicle_q_ned_frd, 0.0
+            q, dt_s = start_q_ned_frd, 0.0
         wx, wy, wz = rates_frd_rad_s
         angle = math.sqrt(wx * wx + wy * wy + wz * wz) * dt_s
         if angle > 0.0:
@@ -93,12 +106,13 @@ def rates_as_attitude(
     msg: AttitudeSetpoint,
     integrator: RateIntegrator,
     t_s: float,
-    vehicle_q_ned_frd: Quat | None,
+    start_q_ned_frd: Quat | None,
     tilt_max_rad: float,
 ) -> AttitudeSetpoint | Refusal:
     """A body-rate SET_ATTITUDE_TARGET as the attitude setpoint of its integrated target (an
-    ignored rate is zero), ``vehicle_q_ned_frd`` the attitude a (re)start turns from; refused
-    when a rate in use is not finite or there is no attitude yet to start from."""
+    ignored rate is zero), ``start_q_ned_frd`` the attitude a (re)start turns from
+    (:func:`start_attitude`); refused when a rate in use is not finite or there is no
+    attitude yet to start from."""
     mask = int(msg.type_mask)
     rates = []
     for axis, bit in enumerate((IGNORE_ROLL_RATE, IGNORE_PITCH_RATE, IGNORE_YAW_RATE_BODY)):
@@ -106,7 +120,7 @@ def rates_as_attitude(
         if not math.isfinite(rate):
             return Refusal("rates", f"{ATTITUDE_NAME} refused: a body rate is not a number")
         rates.append(rate)
-    if vehicle_q_ned_frd is None:
+    if start_q_ned_frd is None:
         return Refusal("rates", f"{ATTITUDE_NAME} refused: no attitude yet to turn from")
-    q = integrator.attitude(t_s, (rates[0], rates[1], rates[2]), vehicle_q_ned_frd, tilt_max_rad)
+    q = integrator.attitude(t_s, (rates[0], rates[1], rates[2]), start_q_ned_frd, tilt_max_rad)
     return AttitudeSetpoint(mask & ~IGNORE_ATTITUDE, q, msg.body_rates_frd_rad_s, msg.thrust)

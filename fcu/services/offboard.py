@@ -24,7 +24,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fcu.guidance.setpoint_follower import SetpointTarget
 from fcu.mission.distance_limits import reposition_refusal
 from fcu.mission.flight_modes import FlightMode
-from fcu.offboard.body_rates import RateIntegrator, rates_as_attitude, reference_attitude
+from fcu.offboard.body_rates import RateIntegrator, rates_as_attitude, start_attitude
 from fcu.offboard.setpoints import (
     GLOBAL_NAME,
     IGNORE_ATTITUDE,
@@ -39,7 +39,6 @@ from fcu.offboard.setpoints import (
 from fcu.offboard.signal import OffboardSignal, fallback_mode
 from fcu.services.base import NodeContext
 from fcu.services.heartbeat import HeartbeatService
-from sim_bridge.common.frames import euler_enu_flu_to_ned_frd, quat_from_euler_zyx
 from sim_bridge.common.geodesy import DEGE7_PER_DEG, GeoPoint
 from sim_bridge.plant.vehicle import VehicleParams
 from sim_bridge.wire.link import UdpLink
@@ -71,14 +70,10 @@ class OffboardService:
                 msg.thrust,
             )
             if msg.type_mask & IGNORE_ATTITUDE:  # body rates: the attitude they turn to
-                nav, flying = node.nav, node.nav_out.reference if node.nav_out else None
-                here = None
-                if flying is not None:  # the attitude of the acceleration being flown
-                    here = reference_attitude(flying.acc_enu_mps2, flying.yaw_rad, gravity)
-                elif nav is not None:  # on the ground
-                    here = quat_from_euler_zyx(*euler_enu_flu_to_ned_frd(nav.euler_rad))
+                flying = node.nav_out.reference if node.nav_out is not None else None
+                start = start_attitude(flying, node.nav, gravity)
                 tilt_max = math.atan(node.navigator.params.accel_mps2 / gravity)
-                setpoint = rates_as_attitude(setpoint, self._rates, node.t_s, here, tilt_max)
+                setpoint = rates_as_attitude(setpoint, self._rates, node.t_s, start, tilt_max)
             decoded = (
                 setpoint
                 if isinstance(setpoint, Refusal)

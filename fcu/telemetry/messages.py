@@ -661,34 +661,44 @@ def build(message_id: int, snapshot: TelemetrySnapshot) -> OutgoingMessage:
     return builder(message_id)(snapshot)
 
 
-# The range of each integer wire type; float fields are float32.
-_INT_RANGES = {
+# The range of each numeric wire type: integers at their width, floats at float32's.
+_FLOAT32_MAX = 3.4028234663852886e38
+_WIRE_RANGES: dict[str, tuple[float, float]] = {
     f"{sign}int{bits}_t": ((0, 2**bits - 1) if sign else (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1))
     for sign in ("", "u")
     for bits in (8, 16, 32, 64)
 }
-_FLOAT32_MAX = 3.4028234663852886e38
-_WIRE_TYPES: dict[type, dict[str, str]] = {}
+_WIRE_RANGES["float"] = (-_FLOAT32_MAX, _FLOAT32_MAX)
+_WIRE_RANGES["double"] = (-math.inf, math.inf)
+_RANGES_OF: dict[type, dict[str, tuple[float, float] | None]] = {}  # by message class
 
 
-def _wire_types(cls: type) -> dict[str, str]:
-    types = _WIRE_TYPES.get(cls)
-    if types is None:
-        types = _WIRE_TYPES[cls] = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
-    return types
+def _saturate(value: Any, low: float, high: float) -> Any:
+    """``value`` at the nearer limit: an int clamped, a float beyond float32 made +-inf."""
+    if isinstance(value, int):
+        return max(int(low), min(int(high), value))
+    return math.copysign(math.inf, value)
 
 
-def _fit(value: Any, wire_type: str) -> Any:
-    """``value`` within its wire type: an integer saturated at the type's limits, a float
-    beyond float32's range made +-inf (pymavlink's pack raises on either)."""
-    if isinstance(value, list):
-        return [_fit(v, wire_type) for v in value]
-    limits = _INT_RANGES.get(wire_type)
-    if limits is not None and isinstance(value, int):
-        return max(limits[0], min(limits[1], value))
-    if wire_type == "float" and isinstance(value, float) and abs(value) > _FLOAT32_MAX:
-        return math.copysign(math.inf, value)
-    return value
+def _fit(cls: type, fields: dict[str, Any]) -> dict[str, Any]:
+    """``fields`` with every number within its wire type (pymavlink's pack raises beyond
+    it); NaN and text pass as they are. Two comparisons per number when all fit."""
+    ranges = _RANGES_OF.get(cls)
+    if ranges is None:
+        ranges = _RANGES_OF[cls] = {
+            name: _WIRE_RANGES.get(kind) for name, kind in zip(cls.fieldnames, cls.fieldtypes)
+        }
+    for key, value in fields.items():
+        limits = ranges[key]
+        if limits is None:
+            continue
+        low, high = limits
+        if isinstance(value, (list, tuple)):  # an array field: rebuilt only when one is out
+            if any(v < low or v > high for v in value):
+                fields[key] = [_saturate(v, low, high) if v < low or v > high else v for v in value]
+        elif value < low or value > high:
+            fields[key] = _saturate(value, low, high)
+    return fields
 
 
 def build_message(message_id: int, snapshot: TelemetrySnapshot) -> mavlink2.MAVLink_message:
@@ -697,5 +707,4 @@ def build_message(message_id: int, snapshot: TelemetrySnapshot) -> mavlink2.MAVL
     (a diverged estimate, a wreck) instead of dying on it."""
     name, fields = build(message_id, snapshot)
     cls = getattr(mavlink2, f"MAVLink_{name.lower()}_message")
-    types = _wire_types(cls)
-    return cls(**{key: _fit(value, types[key]) for key, value in fields.items()})
+    return cls(**_fit(cls, fields))

@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import math
 
+from fcu.guidance.reference import FlatReference
 from fcu.offboard.body_rates import (
     RESTART_S,
     RateIntegrator,
     rates_as_attitude,
     reference_attitude,
+    start_attitude,
 )
 from fcu.offboard.setpoints import IGNORE_ATTITUDE, AttitudeSetpoint, Refusal, decode_attitude
 from sim_bridge.common.frames import euler_zyx_from_quat, quat_from_euler_zyx
+from sim_bridge.common.state import VehicleState
 
 LEVEL_NORTH = (1.0, 0.0, 0.0, 0.0)
 TILT_MAX = math.atan(1.0 / 3.711)  # NAV_ACCEL 1 m/s^2 on Mars: 15.1 deg
@@ -78,3 +81,16 @@ def test_the_attitude_of_a_hover_is_level_and_of_an_acceleration_its_tilt():
     out = decode_attitude(AttitudeSetpoint(7, q, (0.0, 0.0, 0.0), 0.5), g, 0.5)
     east, north, up = out.acc_enu_mps2
     assert math.isclose(east / (up + g), 1.0 / g, rel_tol=1e-9) and abs(north) < 1e-12
+
+
+def test_a_stream_starts_from_the_acceleration_flown_not_the_lean_into_the_wind():
+    """In the air the start is the attitude of the reference's acceleration (a hover: level,
+    whatever the vehicle leans into a gust); on the ground the vehicle's; else none."""
+    g = 3.711
+    leaning = VehicleState(0.0, (0.0, 0.0, 3.0), (0.0, 0.0, 0.0), (0.4, 0.0, 0.0), (0.0, 0.0, 0.0))
+    hover = FlatReference.hold((0.0, 0.0, 3.0), 0.0)
+    roll, pitch, _ = euler_zyx_from_quat(start_attitude(hover, leaning, g))
+    assert abs(roll) < 1e-12 and abs(pitch) < 1e-12
+    roll, _, _ = euler_zyx_from_quat(start_attitude(None, leaning, g))
+    assert math.isclose(roll, 0.4, abs_tol=1e-12)
+    assert start_attitude(None, None, g) is None
